@@ -1,0 +1,3 @@
+from mjswarm.cli import main
+
+raise SystemExit(main())

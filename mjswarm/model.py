@@ -1,0 +1,102 @@
+"""Compose the MuJoCo model of a scenario from the MJCF fragments in ``models/``.
+
+The arena (``arena.xml``) gets N robots (``robot.xml``, prefixed ``robot{i}/``), M obstacles
+(``obstacle.xml``, ``obstacle{j}/``) and the target (``target.xml``, ``target/``) attached with
+``mujoco.MjSpec``. Every robot body sits at the origin and its two slide joints carry its world
+position, so ``qpos.reshape(N, 2)`` *is* the robots' world positions (no spawn offset anywhere);
+the initial positions are the keyframe ``initial``. Joint and actuator order is robot-major:
+robot i owns ``qpos[2i:2i+2]``, ``qvel[2i:2i+2]`` and ``ctrl[2i:2i+2]``.
+"""
+
+from __future__ import annotations
+
+import colorsys
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjswarm.config import Scenario
+
+KEYFRAME = "initial"
+
+
+def model_path(name: str) -> str:
+    """Path of a bundled MJCF fragment: ``mjswarm/models`` in an installed wheel, the top-level
+    ``models/`` when the package is imported from a checkout (the checkout's ``mjswarm/`` then
+    shadows the editable install's mapping of ``mjswarm.models``)."""
+    try:
+        return str(resources.files("mjswarm.models").joinpath(name))
+    except ModuleNotFoundError:
+        return str(Path(__file__).resolve().parent.parent / "models" / name)
+
+
+def robot_color(i: int, n: int) -> tuple[float, float, float, float]:
+    """A distinct, saturated colour for robot ``i`` of ``n`` (RGBA in [0, 1])."""
+    r, g, b = colorsys.hsv_to_rgb((0.6 + i / max(n, 1)) % 1.0, 0.75, 0.9)
+    return (r, g, b, 1.0)
+
+
+def build_spec(scenario: Scenario) -> mujoco.MjSpec:
+    """The uncompiled model of ``scenario``: arena + robots + obstacles + target."""
+    arena = mujoco.MjSpec.from_file(model_path("arena.xml"))
+    arena.copy_during_attach = True
+    arena.option.timestep = scenario.timestep
+    robot = mujoco.MjSpec.from_file(model_path("robot.xml"))
+    robot.body("base").mass = scenario.plant.mass
+    robot.geom("shell").size[0] = scenario.plant.radius
+    robot.body("base").pos[2] = scenario.plant.radius
+    lim = scenario.plant.max_force
+    for name in ("fx", "fy"):
+        robot.actuator(name).ctrlrange = [-lim, lim]
+    n = scenario.n_robots
+    for i in range(n):
+        frame = arena.worldbody.add_frame()
+        arena.attach(robot, frame=frame, prefix=f"robot{i}/")
+        arena.geom(f"robot{i}/shell").rgba = robot_color(i, n)
+
+    obstacle = mujoco.MjSpec.from_file(model_path("obstacle.xml"))
+    for j, ob in enumerate(scenario.obstacles):
+        frame = arena.worldbody.add_frame(pos=[*ob.position, 0.0])
+        arena.attach(obstacle, frame=frame, prefix=f"obstacle{j}/")
+        arena.geom(f"obstacle{j}/post").size[0] = ob.radius
+        arena.geom(f"obstacle{j}/region").size[0] = scenario.field.d_lim_obstacle
+
+    target = mujoco.MjSpec.from_file(model_path("target.xml"))
+    frame = arena.worldbody.add_frame(pos=[*scenario.target.position, 0.0])
+    arena.attach(target, frame=frame, prefix="target/")
+
+    qpos = np.asarray(scenario.robots.initial, dtype=float).ravel()
+    arena.add_key(name=KEYFRAME, qpos=qpos, qvel=np.zeros_like(qpos), ctrl=np.zeros_like(qpos))
+    return arena
+
+
+def build_model(scenario: Scenario) -> mujoco.MjModel:
+    """Compile the model of ``scenario``.
+
+    MuJoCo cannot compile while a Python callback is installed, so any installed callbacks are
+    lifted for the compile and put back afterwards."""
+    return compile_spec(build_spec(scenario))
+
+
+def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
+    """``spec.compile()`` with MuJoCo's global callbacks lifted for its duration."""
+    from mjswarm.simulation import installed_callbacks
+
+    with installed_callbacks(None, None):
+        return spec.compile()
+
+
+def model_xml(scenario: Scenario) -> str:
+    """The composed MJCF of ``scenario`` as XML text."""
+    spec = build_spec(scenario)
+    compile_spec(spec)
+    return spec.to_xml()
+
+
+def initial_data(model: mujoco.MjModel) -> mujoco.MjData:
+    """A fresh ``MjData`` at the scenario's initial positions, at rest."""
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key(KEYFRAME).id)
+    return data

@@ -1,0 +1,267 @@
+"""Closed-loop simulation of a swarm in MuJoCo through ``mjcb_control`` and ``mjcb_passive``.
+
+* ``mjcb_passive`` adds the plant's friction ``-c |v| v`` to ``qfrc_passive``.
+* ``mjcb_control`` is each robot's on-board loop: it reads the robot's own position and velocity,
+  asks the reference source (a potential field, or a fixed step) for ``v_ref`` and its time
+  derivative, runs the speed controller and writes the drive force (saturated, speed-limited:
+  :func:`mjswarm.plant.drive_force`) into ``ctrl``.
+
+MuJoCo calls both callbacks from ``mj_forward`` too, so the controller is a pure function of
+(state, inputs); its new state is committed only when ``data.time`` has moved on, which makes a
+repeated call at the same time idempotent and advances the state exactly once per physics step.
+Callbacks are process-global: :func:`installed_callbacks` installs them only around a run and
+always restores the previous ones, and models are compiled before it is entered.
+
+Sample ``k`` of a :class:`Trajectory` is the state at ``t_k = k dt`` with the reference and the
+force computed from it (applied over ``[t_k, t_k + dt]``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from mjswarm.config import Plant
+from mjswarm.model import initial_data
+from mjswarm.plant import drive_force, friction_force
+
+DIVERGENCE_LIMIT = 1e6  # [m] a robot farther than this from the origin has diverged
+
+
+class SimulationError(RuntimeError):
+    """A run that could not finish; ``partial`` holds the trajectory up to the failure."""
+
+    def __init__(self, message: str, partial: Trajectory | None = None):
+        super().__init__(message)
+        self.partial = partial
+
+
+class ReferenceSource(Protocol):
+    def __call__(self, t: float, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Reference velocities (N, 2) [m/s] and their time derivatives (N, 2) [m/s^2]."""
+        ...
+
+
+class SpeedController(Protocol):
+    def initial_state(self, n_robots: int) -> np.ndarray: ...
+
+    def force(
+        self, state: np.ndarray, vel: np.ndarray, v_ref: np.ndarray, dv_ref: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+class SampleObserver(Protocol):
+    def update(self, t: float, pos: np.ndarray) -> None: ...
+
+
+@dataclass
+class Trajectory:
+    """Samples of one run; time is axis 0. Units: s, m, m/s, N."""
+
+    t: np.ndarray  # (T,)
+    pos: np.ndarray  # (T, N, 2)
+    vel: np.ndarray  # (T, N, 2)
+    v_ref: np.ndarray  # (T, N, 2) reference velocity
+    u: np.ndarray  # (T, N, 2) applied drive force (after saturation and speed limit)
+    collisions: list[tuple[float, str, str]] = field(default_factory=list)  # onset time, geoms
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def head(self, n: int) -> Trajectory:
+        """The first ``n`` samples (used for partial results of a failed run)."""
+        return Trajectory(
+            self.t[:n], self.pos[:n], self.vel[:n], self.v_ref[:n], self.u[:n], self.collisions
+        )
+
+    def save(self, path: str) -> None:
+        """Write the arrays to a compressed ``.npz``."""
+        np.savez_compressed(
+            path, t=self.t, pos=self.pos, vel=self.vel, v_ref=self.v_ref, u=self.u,
+            collision_times=np.array([c[0] for c in self.collisions], dtype=float),
+        )  # fmt: skip
+
+
+@contextlib.contextmanager
+def installed_callbacks(
+    control: Callable | None = None, passive: Callable | None = None
+) -> Iterator[None]:
+    """Install MuJoCo's global control and passive callbacks for the duration of a block and
+    restore whatever was installed before, also when the block raises."""
+    previous = (mujoco.get_mjcb_control(), mujoco.get_mjcb_passive())
+    mujoco.set_mjcb_control(control)
+    mujoco.set_mjcb_passive(passive)
+    try:
+        yield
+    finally:
+        mujoco.set_mjcb_control(previous[0])
+        mujoco.set_mjcb_passive(previous[1])
+
+
+class ConstantForce:
+    """A 'controller' that commands the same force (2,) [N] to every robot (demos, tests)."""
+
+    def __init__(self, force: Sequence[float]):
+        self.value = np.asarray(force, dtype=float)
+
+    def initial_state(self, n_robots: int) -> np.ndarray:
+        return np.zeros((n_robots, 0))
+
+    def force(self, state, vel, v_ref, dv_ref, dt):
+        return np.broadcast_to(self.value, vel.shape).copy(), state
+
+
+def zero_reference(t: float, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """No reference velocity (for force-driven demos)."""
+    return np.zeros_like(pos), np.zeros_like(pos)
+
+
+class Simulation:
+    """One closed-loop run of a compiled swarm model.
+
+    Args:
+        model: compiled model from :func:`mjswarm.model.build_model`.
+        plant: the robots' plant parameters (friction, limits, mass).
+        reference: the reference source (field or step), called inside ``mjcb_control``.
+        controller: the speed controller.
+        duration: simulated time [s]; must be a whole number of ``model.opt.timestep``.
+        observers: objects with ``update(t, pos)`` fed every sample (e.g. the phase tracker).
+        progress: optional ``progress(fraction)`` called about 100 times per run.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        *,
+        plant: Plant,
+        reference: ReferenceSource,
+        controller: SpeedController,
+        duration: float,
+        observers: Sequence[SampleObserver] = (),
+        progress: Callable[[float], None] | None = None,
+    ):
+        if model.opt.integrator != mujoco.mjtIntegrator.mjINT_EULER:
+            raise ValueError(
+                "model.opt.integrator must be Euler: the controller state advances once per "
+                "step and the speed limit is exact for Euler"
+            )
+        self.model = model
+        self.plant = plant
+        self.reference = reference
+        self.controller = controller
+        self.dt = float(model.opt.timestep)
+        n_steps = duration / self.dt
+        if abs(n_steps - round(n_steps)) > 1e-6 * max(1.0, n_steps):
+            raise ValueError(
+                f"duration {duration!r} s is not a whole number of timesteps {self.dt!r} s"
+            )
+        self.n_steps = round(n_steps)
+        self.n_robots = model.nu // 2
+        self.observers = list(observers)
+        self.progress = progress
+        self.data = initial_data(model)
+        self._last_v_ref = np.zeros((self.n_robots, 2))
+        self._last_u = np.zeros((self.n_robots, 2))
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        self._state = self.controller.initial_state(self.n_robots)
+        self._pending = self._state
+        self._state_time = -math.inf
+
+    # --- the callbacks -------------------------------------------------------------------------
+    def _control(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        n = self.n_robots
+        pos = data.qpos.reshape(n, 2)
+        vel = data.qvel.reshape(n, 2)
+        if data.time != self._state_time:  # a new physics step: commit the last step's state
+            self._state = self._pending
+            self._state_time = data.time
+        v_ref, dv_ref = self.reference(data.time, pos, vel)
+        u_cmd, self._pending = self.controller.force(self._state, vel, v_ref, dv_ref, self.dt)
+        p = self.plant
+        u = drive_force(
+            u_cmd, vel, p.friction, p.mass, self.dt, p.max_force, p.max_speed, p.speed_limit
+        )
+        data.ctrl[:] = u.ravel()
+        self._last_v_ref = v_ref
+        self._last_u = u
+
+    def _passive(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        vel = data.qvel.reshape(self.n_robots, 2)
+        data.qfrc_passive[:] += friction_force(vel, self.plant.friction).ravel()
+
+    # --- the loop ------------------------------------------------------------------------------
+    def run(self) -> Trajectory:
+        """Simulate ``duration`` seconds from the initial keyframe and return every sample.
+
+        Raises:
+            SimulationError: a robot's state became non-finite or left the arena; the
+                exception's ``partial`` holds the samples up to that moment.
+        """
+        n, steps = self.n_robots, self.n_steps
+        t = np.arange(steps + 1) * self.dt
+        traj = Trajectory(
+            t=t,
+            pos=np.empty((steps + 1, n, 2)),
+            vel=np.empty((steps + 1, n, 2)),
+            v_ref=np.empty((steps + 1, n, 2)),
+            u=np.empty((steps + 1, n, 2)),
+        )
+        m, d = self.model, self.data
+        self._reset_state()
+        touching: set[tuple[int, int]] = set()
+        report_every = max(1, steps // 100)
+        with installed_callbacks(self._control, self._passive):
+            for k in range(steps + 1):
+                pos = d.qpos.reshape(n, 2)
+                traj.pos[k] = pos
+                traj.vel[k] = d.qvel.reshape(n, 2)
+                if not np.isfinite(d.qpos).all() or np.abs(d.qpos).max() > DIVERGENCE_LIMIT:
+                    raise SimulationError(_divergence_message(d.time, pos), traj.head(k + 1))
+                for obs in self.observers:
+                    obs.update(t[k], traj.pos[k])
+                if k < steps:
+                    mujoco.mj_step(m, d)  # runs the callbacks at t_k, then integrates
+                else:
+                    mujoco.mj_forward(m, d)  # reference and force at the final sample
+                traj.v_ref[k] = self._last_v_ref
+                traj.u[k] = self._last_u
+                if d.ncon:
+                    touching = _new_contacts(m, d, touching, traj.collisions)
+                elif touching:
+                    touching = set()
+                if self.progress is not None and k % report_every == 0:
+                    self.progress(k / steps)
+        if self.progress is not None:
+            self.progress(1.0)
+        return traj
+
+
+def _divergence_message(time: float, pos: np.ndarray) -> str:
+    bad = ~np.isfinite(pos).all(axis=1) | (np.abs(pos).max(axis=1) > DIVERGENCE_LIMIT)
+    i = int(np.argmax(bad))
+    return (
+        f"run diverged at t = {time:.3f} s: robot {i} is at {pos[i].tolist()} "
+        f"(non-finite or beyond {DIVERGENCE_LIMIT:g} m)"
+    )
+
+
+def _new_contacts(
+    m: mujoco.MjModel, d: mujoco.MjData, touching: set, events: list
+) -> set[tuple[int, int]]:
+    """Record the onset of every contact pair (robot-robot or robot-obstacle: the floor and the
+    markers never collide)."""
+    now = set()
+    for g1, g2 in zip(d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon], strict=True):
+        pair = (int(min(g1, g2)), int(max(g1, g2)))
+        now.add(pair)
+        if pair not in touching:
+            events.append((float(d.time), m.geom(pair[0]).name, m.geom(pair[1]).name))
+    return now

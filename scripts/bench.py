@@ -1,0 +1,65 @@
+"""Benchmarks, printed as ratios measured in one run (never asserted in tests).
+
+    .venv/bin/python scripts/bench.py [--quick] [--only step,...]
+
+step: µs per physics step of the closed loop (callbacks installed: friction, field, controller,
+      drive limits) against a bare ``mj_step`` loop of the same compiled model, N = 3, 30, 300.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+import numpy as np
+
+from mjswarm.model import build_model, initial_data
+from mjswarm.scenarios import layout, with_changes
+
+
+def _bare_us(model, steps):
+    data = initial_data(model)
+    start = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(model, data)
+    return 1e6 * (time.perf_counter() - start) / steps
+
+
+def bench_step(quick: bool) -> None:
+    from mjswarm.run import make_simulation
+
+    print("closed-loop step cost (paper field + PID, friction and limits in callbacks)")
+    print(f"{'N':>5} {'bare mj_step [us]':>18} {'closed loop [us]':>17} {'ratio':>7}")
+    for n in (3, 30, 300):
+        steps = {3: 4000, 30: 2000, 300: 300}[n] // (4 if quick else 1)
+        duration = steps * 0.001
+        scenario = with_changes(layout(n, 1, seed=1), [f"duration={duration}"])
+        model = build_model(scenario)
+        bare = min(_bare_us(model, steps) for _ in range(3))
+        best = np.inf
+        for _ in range(3):
+            sim = make_simulation(scenario, model=model)
+            start = time.perf_counter()
+            sim.run()
+            best = min(best, 1e6 * (time.perf_counter() - start) / (steps + 1))
+        print(f"{n:5d} {bare:18.2f} {best:17.2f} {best / bare:7.1f}")
+
+
+BENCHES = {"step": bench_step}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer steps (noisier)")
+    parser.add_argument(
+        "--only", default=",".join(BENCHES), help="comma list: " + ",".join(BENCHES)
+    )
+    args = parser.parse_args()
+    for name in args.only.split(","):
+        BENCHES[name](args.quick)
+        print()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+"""Scenario configuration: strict loading and one-line errors, from the API and the CLI."""
+
+import math
+import subprocess
+import sys
+
+import pytest
+
+from mjswarm.config import ConfigError, Plant, Robots, Scenario, parse_override, scenario_from_dict
+from mjswarm.scenarios import layout, load_scenario
+
+BAD = [
+    (["robots.initial=[]"], "robots.initial must list at least 1 robot"),
+    (["robots.initial=[[nan, 0.0]]"], r"robots.initial\[0\] must be a pair of finite numbers"),
+    (
+        ["robots.initial=[[1.0, 2.0], [1.0, 2.0]]"],
+        r"robots.initial\[0\] and robots.initial\[1\] overlap",
+    ),
+    (["plant.mass=-1"], "plant.mass must be > 0, got -1"),
+    (["plant.mass=inf"], "plant.mass must be a finite number"),
+    (["plant.bogus=1"], "unknown key 'plant.bogus'; allowed here:"),
+    (["field.kind=magic"], "field.kind must be one of 'elkilany2020', 'merheb2018', got 'magic'"),
+    (["controller.kind=lqr"], "controller.kind must be one of 'pid', 'smc', got 'lqr'"),
+    (["timestep=0"], "timestep must be > 0, got 0"),
+    (["timestep=0.003"], "timestep must divide duration into whole steps"),
+    (
+        ["robots.initial=[[17.976, -3.877]]"],
+        r"robots.initial\[0\] = .* starts inside obstacles\[0\]",
+    ),
+    (["target.position=[18.0, -2.0]"], "target.position = .* lies inside the repulsive region"),
+    (["duration=nan"], "duration must be a finite number"),
+]
+
+
+@pytest.mark.parametrize(("overrides", "message"), BAD, ids=[b[1][:30] for b in BAD])
+def test_bad_scenarios_raise_one_line_errors(overrides, message):
+    with pytest.raises(ConfigError, match=message) as err:
+        load_scenario("paper", overrides)
+    assert "\n" not in str(err.value)
+
+
+def test_api_errors():
+    with pytest.raises(ConfigError, match="plant.mass must be > 0"):
+        Plant(mass=-1.0)
+    with pytest.raises(ConfigError, match="at least 1 robot"):
+        Robots(initial=())
+    with pytest.raises(ConfigError, match="--robots must be >= 1, got 0"):
+        layout(0, 1)
+    with pytest.raises(ConfigError, match="unknown key 'colour'"):
+        scenario_from_dict({"colour": "red"})
+
+
+def test_defaults_are_the_paper_scenario():
+    s = load_scenario("paper")
+    assert s == Scenario()
+    assert s.n_robots == 3 and s.n_steps == 80_000
+    assert s.obstacles[0].position == (17.976, -3.877)
+
+
+def test_overrides_parse_toml_values():
+    assert parse_override("controller.kind=smc") == ("controller.kind", "smc")
+    assert parse_override("controller.kp=8") == ("controller.kp", 8)
+    assert parse_override("robots.initial=[[1, 2]]") == ("robots.initial", [[1, 2]])
+    assert parse_override("field.sensing_range=inf")[1] == math.inf
+    s = load_scenario("paper", ["controller.kind=smc", "controller.omega=2"])
+    assert s.controller.kind == "smc" and s.controller.omega == 2.0
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["model", "--robots", "0"], "--robots must be >= 1, got 0"),
+        (["model", "paper", "--set", "plant.mass=-1"], "plant.mass must be > 0"),
+        (["model", "paper", "--set", "robots.initial=[[0, 0], [0, 0]]"], "overlap"),
+        (["model", "paper", "--set", "robots.initial=[[nan, 0]]"], "finite"),
+        (["model", "nosuch"], "neither a bundled scenario ('paper'"),
+    ],
+)
+def test_cli_errors_are_one_line_without_traceback(args, message):
+    proc = subprocess.run(
+        [sys.executable, "-m", "mjswarm", *args], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mjswarm: error: ")
+    assert message in lines[0]
+
+
+def test_cli_prints_the_composed_model():
+    proc = subprocess.run(
+        [sys.executable, "-m", "mjswarm", "model", "--robots", "3", "--obstacles", "1", "--xml"],
+        capture_output=True, text=True, timeout=120, check=True,
+    )  # fmt: skip
+    assert proc.stdout.lstrip().startswith("<mujoco")
+    for name in ("robot0/x", "robot2/fy", "obstacle0/post", "target/pad"):
+        assert f'"{name}"' in proc.stdout
