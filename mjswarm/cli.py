@@ -64,6 +64,68 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_steps(args: argparse.Namespace) -> int:
+    from mjswarm.steps import format_tables, json_rows, study
+
+    rows = study(duration=args.duration, timestep=args.timestep, keep=args.out is not None)
+    if args.out:
+        from mjswarm.figures import write_step_figures
+
+        for path in write_step_figures(rows, args.out):
+            print(f"wrote {path}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(json_rows(rows), indent=1, allow_nan=False))
+    else:
+        print(format_tables(rows))
+        from mjswarm.steps import NOTES
+
+        print(NOTES)
+    return 0
+
+
+def _load(args: argparse.Namespace):
+    from mjswarm.scenarios import load_scenario
+
+    overrides = list(args.set)
+    if args.field:
+        overrides.append(f"field.kind={args.field}")
+    if args.controller:
+        overrides.append(f"controller.kind={args.controller}")
+    return load_scenario(args.scenario, overrides)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from mjswarm.progress import Progress
+    from mjswarm.run import format_summary, run_scenario
+
+    scenario = _load(args)
+    label = f"run {scenario.name} {scenario.field.kind}/{scenario.controller.kind}"
+    with Progress(label, enabled=not args.quiet) as progress:
+        result = run_scenario(scenario, progress=progress)
+    summary = result.summary()
+    if args.out:
+        from mjswarm.report import write_run_outputs
+
+        for path in write_run_outputs(result, args.out):
+            print(f"wrote {path}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(summary, indent=1, allow_nan=False))
+    else:
+        print(format_summary(summary))
+    return 0
+
+
+def _add_scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "scenario", nargs="?", default="paper", help="bundled name or .toml file (default paper)"
+    )
+    p.add_argument("--field", choices=["elkilany2020", "merheb2018"], help="potential field")
+    p.add_argument("--controller", choices=["pid", "smc"], help="speed controller")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override, repeatable"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mjswarm", description="Swarm robots in MuJoCo (Yazici & Temeltas reproduction)."
@@ -84,6 +146,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", type=float, default=15.0, help="force along x [N]")
     p.add_argument("--duration", type=float, default=10.0, help="[s]")
     p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("run", help="simulate a scenario and print its Table-III summary")
+    _add_scenario_args(p)
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--out", metavar="DIR", help="write trajectory.npz and the Fig. 4/5 plots")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("steps", help="the step-response study: Tables I and II vs the paper")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p.add_argument("--out", metavar="DIR", help="also write the figures (Figs. 2, 3, responses)")
+    p.add_argument("--duration", type=float, default=15.0, help="horizon [s] (default 15)")
+    p.add_argument("--timestep", type=float, default=0.001, help="[s] (default 0.001)")
+    p.set_defaults(func=_cmd_steps)
     return parser
 
 

@@ -184,6 +184,8 @@ class Controller:
     ki: float = 5.0
     kd: float = 0.5
     derivative: str = "difference"
+    derivative_start: str = "zero"
+    derivative_tau: float = 0.01
     surface: int = 1
     switching: str = "fraction"
     k_sw: float = 2.0
@@ -222,6 +224,10 @@ class Scenario:
             raise ConfigError(f"seed must be an integer, got {self.seed!r}")
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
         _check_geometry(self)
+        from mjswarm.run import make_field, make_speed_controller  # validates their parameters
+
+        make_field(self)
+        make_speed_controller(self)
 
     @property
     def n_robots(self) -> int:

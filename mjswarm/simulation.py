@@ -60,6 +60,13 @@ class SampleObserver(Protocol):
     def update(self, t: float, pos: np.ndarray) -> None: ...
 
 
+class ChunkObserver(Protocol):
+    def on_chunk(self, traj: Trajectory, lo: int, hi: int) -> None:
+        """Samples ``lo:hi`` of ``traj`` are final (called every ``chunk`` samples and at the
+        end, also when the run fails)."""
+        ...
+
+
 @dataclass
 class Trajectory:
     """Samples of one run; time is axis 0. Units: s, m, m/s, N."""
@@ -132,6 +139,9 @@ class Simulation:
         controller: the speed controller.
         duration: simulated time [s]; must be a whole number of ``model.opt.timestep``.
         observers: objects with ``update(t, pos)`` fed every sample (e.g. the phase tracker).
+        chunk_observers: objects with ``on_chunk(traj, lo, hi)`` fed every ``chunk`` samples
+            (streaming outputs such as a live rerun viewer).
+        chunk: samples per chunk [-].
         progress: optional ``progress(fraction)`` called about 100 times per run.
     """
 
@@ -144,6 +154,8 @@ class Simulation:
         controller: SpeedController,
         duration: float,
         observers: Sequence[SampleObserver] = (),
+        chunk_observers: Sequence[ChunkObserver] = (),
+        chunk: int = 5000,
         progress: Callable[[float], None] | None = None,
     ):
         if model.opt.integrator != mujoco.mjtIntegrator.mjINT_EULER:
@@ -164,6 +176,8 @@ class Simulation:
         self.n_steps = round(n_steps)
         self.n_robots = model.nu // 2
         self.observers = list(observers)
+        self.chunk_observers = list(chunk_observers)
+        self.chunk = int(chunk)
         self.progress = progress
         self.data = initial_data(model)
         self._last_v_ref = np.zeros((self.n_robots, 2))
@@ -218,13 +232,24 @@ class Simulation:
         self._reset_state()
         touching: set[tuple[int, int]] = set()
         report_every = max(1, steps // 100)
+        flushed = 0
+
+        def flush(hi: int) -> None:
+            nonlocal flushed
+            if hi > flushed:
+                for obs in self.chunk_observers:
+                    obs.on_chunk(traj, flushed, hi)
+                flushed = hi
+
         with installed_callbacks(self._control, self._passive):
             for k in range(steps + 1):
                 pos = d.qpos.reshape(n, 2)
                 traj.pos[k] = pos
                 traj.vel[k] = d.qvel.reshape(n, 2)
                 if not np.isfinite(d.qpos).all() or np.abs(d.qpos).max() > DIVERGENCE_LIMIT:
-                    raise SimulationError(_divergence_message(d.time, pos), traj.head(k + 1))
+                    partial = traj.head(k)
+                    flush(k)
+                    raise SimulationError(_divergence_message(d.time, pos), partial)
                 for obs in self.observers:
                     obs.update(t[k], traj.pos[k])
                 if k < steps:
@@ -239,6 +264,9 @@ class Simulation:
                     touching = set()
                 if self.progress is not None and k % report_every == 0:
                     self.progress(k / steps)
+                if self.chunk_observers and (k + 1) % self.chunk == 0:
+                    flush(k + 1)
+        flush(steps + 1)
         if self.progress is not None:
             self.progress(1.0)
         return traj

@@ -1,0 +1,680 @@
+"""Phase tracking and run metrics of a swarm run, as defined in Section II.B of the paper.
+
+Yazici & Temeltas, "Performance Comparison for Aggregation and Formation of Swarm Robots",
+Section II.B (Problem Definition) and Table III. The paper divides a run into phases:
+
+    "The swarm robots are assumed to be in the gathering phase from the beginning until all
+    distances between every two individuals stay between desired distance with ±0.1m precision
+    for 0.01s. The end time of the gathering phase is also defined as gathering time. After the
+    gathering phase, the swarm robots start traveling to the target while maintaining their
+    formation. In the case of one individual is affected by repulsive force due to penetration of
+    the repelling region, the obstacle avoidance phase starts. Similarly, this phase ends when all
+    individuals escape from the effect of repulsive force. Lastly, deployment phase starts when an
+    individual across the target with the desired distance between target and individual. [...]
+    So, the individuals are assumed to reach a position where their distances between the target
+    are 2.88m."
+
+The paper gives no rule for the end of the deployment phase (Table III lists one); we use a
+settling-time rule in the spirit of ``step_info``. With samples ``t_k`` (s) of robot positions
+``p_i(t_k)`` [m], target ``p_t`` and obstacles ``p_o``:
+
+* ``d_ij = |p_i - p_j|`` (pairs ``i < j`` in ``np.triu_indices(N, 1)`` order),
+  ``d_io = |p_i - p_o|``, ``d_it = |p_i - p_t|``; all computed as ``sqrt(dx*dx + dy*dy)``.
+* **gathering_end** ("gathering time", Table III "Aggregation Time"): a sample is *gathered* if
+  ``|d_ij - d_des| <= gathering_tolerance`` for every pair. ``gathering_end`` is the earliest
+  sample time ``t_k`` that closes a window of length ``gathering_window`` of gathered samples:
+  the samples ``t_j .. t_k`` are all gathered and ``t_k - t_j >= gathering_window - TIME_TOL``.
+  For uniform sampling this is "every sample in ``[t_k - window, t_k]`` is gathered, and the
+  window lies inside the record"; with ``dt = 1 ms`` it takes 11 consecutive gathered samples.
+  (With irregular sampling the gathered samples themselves must span the window.) A single robot
+  has no pairs: ``gathering_end = t[0]``.
+* **obstacle_start**: the first sample at which some robot is strictly inside some obstacle's
+  repulsive region, ``d_io < repulsion_radius``. **obstacle_end**: the first later sample at
+  which no robot is inside any region. Every such interval is kept in ``obstacle_intervals`` as
+  ``(start, end)``, ``end = None`` if a robot is still inside at the last sample;
+  ``obstacle_start``/``obstacle_end`` are those of the first interval.
+* **deployment_start**: the first sample at which some robot is within ``deploy_distance`` of
+  the target, ``d_it <= deploy_distance``.
+* **deployment_end**: the earliest sample ``t_e >= deployment_start`` such that at ``t_e`` and
+  every later sample ``|d_it - d_it^final| <= settle_band * d_it^final`` for every robot, where
+  ``d_it^final`` is the distance at the last sample. ``None`` if deployment never started.
+* A phase that never happened is ``None``.
+
+Metrics: minimum ``d_ij`` over all pairs and samples (``inf`` for one robot), minimum ``d_io``
+(``inf`` without obstacles), final ``d_it`` ``(N,)`` and final ``d_ij`` ``(N(N-1)/2,)``.
+
+Two independent implementations give bit-identical results: :class:`PhaseTracker` is fed one
+sample at a time from inside a simulation loop, :func:`phases_from_trajectory` works on a whole
+``(T, N, 2)`` trajectory with boolean masks. :func:`phase_at` turns a :class:`Phases` into a
+per-sample label series.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "AVOIDANCE",
+    "DEPLOYED",
+    "DEPLOYMENT",
+    "EVENT_KINDS",
+    "GATHERING",
+    "PHASE_NAMES",
+    "TIME_TOL",
+    "TRAVEL",
+    "PhaseEvent",
+    "PhaseTracker",
+    "Phases",
+    "phase_at",
+    "phases_from_trajectory",
+]
+
+TIME_TOL = 1e-9  # [s] slack on time comparisons, so that 11 samples at dt = 1 ms span 0.01 s
+
+# Phase labels of phase_at(); a later phase of the paper's sequence wins where phases overlap.
+GATHERING = 0
+TRAVEL = 1
+AVOIDANCE = 2
+DEPLOYMENT = 3
+DEPLOYED = 4
+PHASE_NAMES = ("gathering", "formation travel", "obstacle avoidance", "deployment", "deployed")
+
+# Event kinds; also the order of events that happen at the same sample.
+EVENT_KINDS = (
+    "gathering_end",
+    "obstacle_start",
+    "obstacle_end",
+    "deployment_start",
+    "deployment_end",
+)
+_KIND_RANK = {kind: rank for rank, kind in enumerate(EVENT_KINDS)}
+
+_INITIAL_CAPACITY = 1024  # rows of the deployment history before the first doubling
+
+
+@dataclass(frozen=True)
+class PhaseEvent:
+    """One phase change.
+
+    Attributes:
+        time: Sample time of the change [s].
+        kind: One of :data:`EVENT_KINDS`.
+        detail: Human-readable cause (which robot, which distance), for logs.
+    """
+
+    time: float
+    kind: str
+    detail: str
+
+    def to_dict(self) -> dict:
+        """Plain-Python form (JSON-ready)."""
+        return {"time": self.time, "kind": self.kind, "detail": self.detail}
+
+
+@dataclass(frozen=True, eq=False)
+class Phases:
+    """Phase times [s] and distance metrics [m] of one run (see the module docstring).
+
+    Times are sample times taken from the input ``t``; a phase that never happened is ``None``.
+    The arrays are read-only. Compare two instances through :meth:`to_dict`.
+
+    Attributes:
+        gathering_end: End of the gathering phase ("gathering time").
+        obstacle_start: Start of the first obstacle-avoidance interval.
+        obstacle_end: End of the first obstacle-avoidance interval.
+        deployment_start: First sample with a robot within ``deploy_distance`` of the target.
+        deployment_end: Start of the final settled stretch of the robot–target distances.
+        obstacle_intervals: Every avoidance interval ``(start, end)``, ``end`` ``None`` if open.
+        min_robot_robot: Minimum robot–robot distance, ``inf`` for one robot.
+        min_robot_obstacle: Minimum robot–obstacle distance, ``inf`` without obstacles.
+        final_robot_target: Robot–target distances at the last sample, ``(N,)``.
+        final_robot_robot: Robot–robot distances at the last sample, ``(N(N-1)/2,)`` in
+            ``np.triu_indices(N, 1)`` order.
+        events: Every phase change in time order (same-sample ties in :data:`EVENT_KINDS` order).
+    """
+
+    gathering_end: float | None
+    obstacle_start: float | None
+    obstacle_end: float | None
+    deployment_start: float | None
+    deployment_end: float | None
+    obstacle_intervals: tuple[tuple[float, float | None], ...]
+    min_robot_robot: float
+    min_robot_obstacle: float
+    final_robot_target: NDArray[np.float64]
+    final_robot_robot: NDArray[np.float64]
+    events: tuple[PhaseEvent, ...] = field(default=())
+
+    @property
+    def obstacle_duration(self) -> float | None:
+        """Length of the first avoidance interval [s] (paper: 15.84 s for PID), or ``None``."""
+        if self.obstacle_start is None or self.obstacle_end is None:
+            return None
+        return self.obstacle_end - self.obstacle_start
+
+    @property
+    def deployment_duration(self) -> float | None:
+        """``deployment_end - deployment_start`` [s] (paper: 23.40 s for PID), or ``None``."""
+        if self.deployment_start is None or self.deployment_end is None:
+            return None
+        return self.deployment_end - self.deployment_start
+
+    def to_dict(self) -> dict:
+        """Plain-Python form for JSON (``json.dumps(..., allow_nan=False)`` works).
+
+        JSON has no infinity, so ``min_robot_robot`` / ``min_robot_obstacle`` are ``None`` when
+        they are ``inf`` (one robot / no obstacles). Intervals become ``[start, end]`` lists.
+        """
+        return {
+            "gathering_end": self.gathering_end,
+            "obstacle_start": self.obstacle_start,
+            "obstacle_end": self.obstacle_end,
+            "obstacle_duration": self.obstacle_duration,
+            "deployment_start": self.deployment_start,
+            "deployment_end": self.deployment_end,
+            "deployment_duration": self.deployment_duration,
+            "obstacle_intervals": [[start, end] for start, end in self.obstacle_intervals],
+            "min_robot_robot": _finite_or_none(self.min_robot_robot),
+            "min_robot_obstacle": _finite_or_none(self.min_robot_obstacle),
+            "final_robot_target": [float(d) for d in self.final_robot_target],
+            "final_robot_robot": [float(d) for d in self.final_robot_robot],
+            "events": [event.to_dict() for event in self.events],
+        }
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _check_params(
+    desired_distance: float,
+    gathering_tolerance: float,
+    gathering_window: float,
+    repulsion_radius: float,
+    deploy_distance: float,
+    settle_band: float,
+) -> tuple[float, float, float, float, float, float]:
+    checks = (
+        ("desired_distance", desired_distance, "> 0 [m]", lambda x: x > 0),
+        ("gathering_tolerance", gathering_tolerance, ">= 0 [m]", lambda x: x >= 0),
+        ("gathering_window", gathering_window, "> 0 [s]", lambda x: x > 0),
+        ("repulsion_radius", repulsion_radius, "> 0 [m]", lambda x: x > 0),
+        ("deploy_distance", deploy_distance, "> 0 [m]", lambda x: x > 0),
+        ("settle_band", settle_band, "> 0 (relative)", lambda x: x > 0),
+    )
+    out = []
+    for name, value, allowed, ok in checks:
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a finite number {allowed}, got {value!r}") from None
+        if not (math.isfinite(x) and ok(x)):
+            raise ValueError(f"{name} must be a finite number {allowed}, got {value!r}")
+        out.append(x)
+    return tuple(out)
+
+
+def _check_points(name: str, value: ArrayLike, shape: str) -> NDArray[np.float64]:
+    arr = np.asarray(value, dtype=float)
+    if name == "obstacles":
+        if arr.size == 0:
+            arr = arr.reshape(0, 2)
+        ok = arr.ndim == 2 and arr.shape[1] == 2
+    else:
+        ok = arr.shape == (2,)
+    if not ok:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return arr
+
+
+# Event details, shared by both implementations so that their events compare equal.
+def _detail_gathering(n_pairs: int, max_dev: float, d_des: float, tol: float) -> str:
+    if n_pairs == 0:
+        return "single robot: no pairs to gather"
+    return (
+        f"all {n_pairs} pair distances within {d_des:g} ± {tol:g} m"
+        f" (max |d_ij - d_des| = {max_dev:.4f} m)"
+    )
+
+
+def _detail_obstacle_start(robot: int, obstacle: int, d: float, radius: float) -> str:
+    return f"robot {robot} entered the region of obstacle {obstacle} (d = {d:.4f} m < {radius:g} m)"
+
+
+def _detail_obstacle_end(d_min: float) -> str:
+    return f"all robots outside every repulsive region (min d = {d_min:.4f} m)"
+
+
+def _detail_deployment_start(robot: int, d: float, deploy: float) -> str:
+    return f"robot {robot} within {deploy:g} m of the target (d = {d:.4f} m)"
+
+
+def _detail_deployment_end(final: NDArray[np.float64], band: float) -> str:
+    values = ", ".join(f"{d:.4f}" for d in final)
+    return f"robot–target distances stay within {band:.1%} of their final values [{values}] m"
+
+
+def _sorted_events(events: list[PhaseEvent]) -> tuple[PhaseEvent, ...]:
+    return tuple(sorted(events, key=lambda e: (e.time, _KIND_RANK[e.kind])))
+
+
+class PhaseTracker:
+    """Online phase tracker, fed one sample at a time from inside a simulation loop.
+
+    Each :meth:`update` costs O(N² + NM) NumPy work on small arrays. The only state that grows
+    is the robot–target distance history from ``deployment_start`` on (a float array that
+    doubles when full), which ``deployment_end`` needs because the final distances are known
+    only at the end. :meth:`finish` does not change the tracker: it may be called mid-run for a
+    snapshot, and updates may continue after it.
+
+    Args:
+        target: Target position ``(2,)`` [m].
+        obstacles: Obstacle positions ``(M, 2)`` [m], ``M`` may be 0.
+        repulsion_radius: Radius of each obstacle's repulsive region [m] (5.752 in the paper
+            scenario).
+        desired_distance: Desired robot–robot distance ``d_des`` [m].
+        gathering_tolerance: Half-width of the gathering band around ``d_des`` [m].
+        gathering_window: Time the band must hold [s].
+        deploy_distance: Robot–target distance that starts deployment [m].
+        settle_band: Relative band around the final robot–target distances that ends
+            deployment.
+
+    Raises:
+        ValueError: On a non-positive or non-finite parameter, or badly shaped points.
+
+    Example:
+        >>> tracker = PhaseTracker([10.0, 0.0], [[0.0, 5.0]], repulsion_radius=5.752)
+        >>> for k in range(n_steps):  # doctest: +SKIP
+        ...     tracker.update(k * dt, data.xpos[robot_ids, :2])
+        >>> phases = tracker.finish()  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        target: ArrayLike,
+        obstacles: ArrayLike,
+        *,
+        repulsion_radius: float,
+        desired_distance: float = 5.0,
+        gathering_tolerance: float = 0.1,
+        gathering_window: float = 0.01,
+        deploy_distance: float = 2.88,
+        settle_band: float = 0.02,
+    ) -> None:
+        (
+            self._d_des,
+            self._tol,
+            self._window,
+            self._radius,
+            self._deploy,
+            self._band,
+        ) = _check_params(
+            desired_distance,
+            gathering_tolerance,
+            gathering_window,
+            repulsion_radius,
+            deploy_distance,
+            settle_band,
+        )
+        self._target = _check_points("target", target, "(2,)")
+        self._obstacles = _check_points("obstacles", obstacles, "(M, 2)")
+        self._n_robots: int | None = None
+        self._last_t = -math.inf
+        # gathering
+        self._run_start: float | None = None  # time of the first sample of the gathered run
+        self._gathering_end: float | None = None
+        # obstacle avoidance
+        self._inside = False
+        self._intervals: list[list[float | None]] = []  # one entry per interval, not per sample
+        # deployment
+        self._deployment_start: float | None = None
+        self._hist_t = np.empty(0)
+        self._hist_d = np.empty((0, 0))
+        self._n_hist = 0
+        # metrics
+        self._min_rr = math.inf
+        self._min_ro = math.inf
+        self._last_rt = np.empty(0)
+        self._last_rr = np.empty(0)
+        self._events: list[PhaseEvent] = []
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples seen so far."""
+        return self._n_samples if self._n_robots is not None else 0
+
+    def _first_sample(self, n_robots: int) -> None:
+        self._n_robots = n_robots
+        self._iu, self._ju = np.triu_indices(n_robots, 1)
+        self._n_pairs = self._iu.size
+        self._n_samples = 0
+        self._hist_t = np.empty(_INITIAL_CAPACITY)
+        self._hist_d = np.empty((_INITIAL_CAPACITY, n_robots))
+
+    def update(self, t: float, pos: ArrayLike) -> None:
+        """Feed one sample.
+
+        Args:
+            t: Sample time [s], strictly greater than the previous one.
+            pos: Robot positions ``(N, 2)`` [m]; ``N`` is fixed by the first call.
+
+        Raises:
+            ValueError: On a non-increasing time, a wrong shape or non-finite positions.
+        """
+        t = float(t)
+        pos = np.asarray(pos, dtype=float)
+        if self._n_robots is None:
+            if pos.ndim != 2 or pos.shape[1] != 2 or pos.shape[0] < 1:
+                raise ValueError(f"pos must have shape (N, 2) with N >= 1, got {pos.shape}")
+            self._first_sample(pos.shape[0])
+        elif pos.shape != (self._n_robots, 2):
+            raise ValueError(f"pos must have shape ({self._n_robots}, 2), got {pos.shape}")
+        if not t > self._last_t:
+            raise ValueError(f"t must increase strictly, got {t!r} after {self._last_t!r}")
+        if not np.isfinite(pos).all():
+            raise ValueError(f"pos must be finite at t = {t!r}")
+        self._last_t = t
+        self._n_samples += 1
+
+        diff = pos[self._iu] - pos[self._ju]
+        d_rr = np.sqrt(diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1])
+        diff = pos[:, None, :] - self._obstacles[None, :, :]
+        d_ro = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])
+        diff = pos - self._target
+        d_rt = np.sqrt(diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1])
+        self._last_rr = d_rr
+        self._last_rt = d_rt
+        if self._n_pairs:
+            self._min_rr = min(self._min_rr, float(d_rr.min()))
+        if d_ro.size:
+            self._min_ro = min(self._min_ro, float(d_ro.min()))
+
+        if self._gathering_end is None:
+            self._update_gathering(t, d_rr)
+        if d_ro.size:
+            self._update_obstacles(t, d_ro)
+        self._update_deployment(t, d_rt)
+
+    def _update_gathering(self, t: float, d_rr: NDArray[np.float64]) -> None:
+        dev = np.abs(d_rr - self._d_des)
+        if self._n_pairs == 0:
+            self._gathering_end = t
+        elif bool((dev <= self._tol).all()):
+            if self._run_start is None:
+                self._run_start = t
+            if t - self._run_start >= self._window - TIME_TOL:
+                self._gathering_end = t
+        else:
+            self._run_start = None
+            return
+        if self._gathering_end is not None:
+            max_dev = float(dev.max()) if self._n_pairs else 0.0
+            detail = _detail_gathering(self._n_pairs, max_dev, self._d_des, self._tol)
+            self._events.append(PhaseEvent(t, "gathering_end", detail))
+
+    def _update_obstacles(self, t: float, d_ro: NDArray[np.float64]) -> None:
+        inside = bool((d_ro < self._radius).any())
+        if inside and not self._inside:
+            self._intervals.append([t, None])
+            robot, obstacle = np.unravel_index(int(np.argmin(d_ro)), d_ro.shape)
+            detail = _detail_obstacle_start(
+                int(robot), int(obstacle), float(d_ro[robot, obstacle]), self._radius
+            )
+            self._events.append(PhaseEvent(t, "obstacle_start", detail))
+        elif self._inside and not inside:
+            self._intervals[-1][1] = t
+            self._events.append(
+                PhaseEvent(t, "obstacle_end", _detail_obstacle_end(float(d_ro.min())))
+            )
+        self._inside = inside
+
+    def _update_deployment(self, t: float, d_rt: NDArray[np.float64]) -> None:
+        if self._deployment_start is None:
+            if not bool((d_rt <= self._deploy).any()):
+                return
+            self._deployment_start = t
+            robot = int(np.argmin(d_rt))
+            detail = _detail_deployment_start(robot, float(d_rt[robot]), self._deploy)
+            self._events.append(PhaseEvent(t, "deployment_start", detail))
+        if self._n_hist == self._hist_t.shape[0]:
+            # Double the capacity: amortised O(1) per sample, no per-sample Python objects.
+            cap = 2 * self._n_hist
+            self._hist_t = np.concatenate([self._hist_t, np.empty(cap - self._n_hist)])
+            self._hist_d = np.concatenate([self._hist_d, np.empty((cap - self._n_hist, d_rt.size))])
+        self._hist_t[self._n_hist] = t
+        self._hist_d[self._n_hist] = d_rt
+        self._n_hist += 1
+
+    def finish(self) -> Phases:
+        """Phases and metrics of the samples seen so far.
+
+        Raises:
+            ValueError: If no sample was given.
+        """
+        if self._n_robots is None:
+            raise ValueError("finish() needs at least one update(t, pos) sample")
+        events = list(self._events)
+        deployment_end = None
+        if self._deployment_start is not None:
+            hist = self._hist_d[: self._n_hist]
+            final = hist[-1]
+            ok = (np.abs(hist - final) <= self._band * final).all(axis=1)
+            violations = np.flatnonzero(~ok)
+            first = int(violations[-1]) + 1 if violations.size else 0
+            deployment_end = float(self._hist_t[first])
+            detail = _detail_deployment_end(final, self._band)
+            events.append(PhaseEvent(deployment_end, "deployment_end", detail))
+        intervals = tuple((start, end) for start, end in self._intervals)
+        first_interval = intervals[0] if intervals else (None, None)
+        final_rt = self._last_rt.copy()
+        final_rr = self._last_rr.copy()
+        final_rt.setflags(write=False)
+        final_rr.setflags(write=False)
+        return Phases(
+            gathering_end=self._gathering_end,
+            obstacle_start=first_interval[0],
+            obstacle_end=first_interval[1],
+            deployment_start=self._deployment_start,
+            deployment_end=deployment_end,
+            obstacle_intervals=intervals,
+            min_robot_robot=self._min_rr,
+            min_robot_obstacle=self._min_ro,
+            final_robot_target=final_rt,
+            final_robot_robot=final_rr,
+            events=_sorted_events(events),
+        )
+
+
+def _first_true(mask: NDArray[np.bool_]) -> int | None:
+    if mask.size == 0 or not mask.any():
+        return None
+    return int(np.argmax(mask))
+
+
+def phases_from_trajectory(
+    t: ArrayLike,
+    pos: ArrayLike,
+    target: ArrayLike,
+    obstacles: ArrayLike,
+    *,
+    repulsion_radius: float,
+    desired_distance: float = 5.0,
+    gathering_tolerance: float = 0.1,
+    gathering_window: float = 0.01,
+    deploy_distance: float = 2.88,
+    settle_band: float = 0.02,
+) -> Phases:
+    """Phases and metrics of a whole recorded trajectory, vectorised over time.
+
+    Gives exactly the same :class:`Phases` (same floats) as :class:`PhaseTracker` fed the same
+    samples, through different code (boolean masks and run edges).
+
+    Args:
+        t: Sample times ``(T,)`` [s], strictly increasing, ``T >= 1``.
+        pos: Robot positions ``(T, N, 2)`` [m], ``N >= 1``.
+        target: Target position ``(2,)`` [m].
+        obstacles: Obstacle positions ``(M, 2)`` [m], ``M`` may be 0.
+        repulsion_radius: Radius of each obstacle's repulsive region [m].
+        desired_distance: Desired robot–robot distance ``d_des`` [m].
+        gathering_tolerance: Half-width of the gathering band around ``d_des`` [m].
+        gathering_window: Time the band must hold [s].
+        deploy_distance: Robot–target distance that starts deployment [m].
+        settle_band: Relative band around the final robot–target distances that ends
+            deployment.
+
+    Returns:
+        The phases; see the module docstring for the definitions.
+
+    Raises:
+        ValueError: On a bad parameter, shape, non-increasing ``t`` or non-finite positions.
+    """
+    d_des, tol, window, radius, deploy, band = _check_params(
+        desired_distance,
+        gathering_tolerance,
+        gathering_window,
+        repulsion_radius,
+        deploy_distance,
+        settle_band,
+    )
+    target = _check_points("target", target, "(2,)")
+    obstacles = _check_points("obstacles", obstacles, "(M, 2)")
+    t = np.asarray(t, dtype=float)
+    pos = np.asarray(pos, dtype=float)
+    if t.ndim != 1 or t.size < 1:
+        raise ValueError(f"t must have shape (T,) with T >= 1, got {t.shape}")
+    if pos.ndim != 3 or pos.shape[0] != t.size or pos.shape[1] < 1 or pos.shape[2] != 2:
+        raise ValueError(f"pos must have shape ({t.size}, N, 2) with N >= 1, got {pos.shape}")
+    if not np.isfinite(t).all() or not (np.diff(t) > 0).all():
+        raise ValueError("t must be finite and increase strictly")
+    if not np.isfinite(pos).all():
+        raise ValueError("pos must be finite")
+    n_samples, n_robots, _ = pos.shape
+    index = np.arange(n_samples)
+    events: list[PhaseEvent] = []
+
+    # Distances: full (T, N, N) matrix, then its upper triangle; same floats as the tracker.
+    full = pos[:, :, None, :] - pos[:, None, :, :]
+    upper = np.triu(np.ones((n_robots, n_robots), dtype=bool), k=1)
+    pair = full[:, upper]  # (T, P, 2), row-major = triu_indices order
+    d_rr = np.sqrt(pair[..., 0] * pair[..., 0] + pair[..., 1] * pair[..., 1])
+    rel = pos[:, :, None, :] - obstacles[None, None, :, :]
+    d_ro = np.sqrt(rel[..., 0] * rel[..., 0] + rel[..., 1] * rel[..., 1])  # (T, N, M)
+    rel = pos - target
+    d_rt = np.sqrt(rel[..., 0] * rel[..., 0] + rel[..., 1] * rel[..., 1])  # (T, N)
+    n_pairs = d_rr.shape[1]
+
+    # Gathering: runs of gathered samples; each sample knows where its run started.
+    gathering_end = None
+    if n_pairs == 0:
+        gathering_end = float(t[0])
+        events.append(
+            PhaseEvent(gathering_end, "gathering_end", _detail_gathering(0, 0.0, d_des, tol))
+        )
+    else:
+        dev = np.abs(d_rr - d_des)
+        gathered = (dev <= tol).all(axis=1)
+        starts = gathered & ~np.concatenate([[False], gathered[:-1]])
+        run_start = np.maximum.accumulate(np.where(starts, index, 0))
+        closes = gathered & (t - t[run_start] >= window - TIME_TOL)
+        k = _first_true(closes)
+        if k is not None:
+            gathering_end = float(t[k])
+            detail = _detail_gathering(n_pairs, float(dev[k].max()), d_des, tol)
+            events.append(PhaseEvent(gathering_end, "gathering_end", detail))
+
+    # Obstacle avoidance: rising and falling edges of the "some robot inside" mask.
+    intervals: list[tuple[float, float | None]] = []
+    if obstacles.shape[0]:
+        inside = (d_ro < radius).any(axis=(1, 2))
+        edges = np.diff(inside.astype(np.int8), prepend=np.int8(0))
+        rises = np.flatnonzero(edges == 1)
+        falls = np.flatnonzero(edges == -1)
+        for n, k in enumerate(rises):
+            flat = int(np.argmin(d_ro[k]))
+            robot, obstacle = divmod(flat, obstacles.shape[0])
+            detail = _detail_obstacle_start(
+                robot, obstacle, float(d_ro[k, robot, obstacle]), radius
+            )
+            events.append(PhaseEvent(float(t[k]), "obstacle_start", detail))
+            end = None
+            if n < falls.size:
+                end = float(t[falls[n]])
+                events.append(
+                    PhaseEvent(
+                        end, "obstacle_end", _detail_obstacle_end(float(d_ro[falls[n]].min()))
+                    )
+                )
+            intervals.append((float(t[k]), end))
+
+    # Deployment: first approach, then the last stretch that stays in the band.
+    deployment_start = deployment_end = None
+    k_start = _first_true((d_rt <= deploy).any(axis=1))
+    if k_start is not None:
+        deployment_start = float(t[k_start])
+        robot = int(np.argmin(d_rt[k_start]))
+        detail = _detail_deployment_start(robot, float(d_rt[k_start, robot]), deploy)
+        events.append(PhaseEvent(deployment_start, "deployment_start", detail))
+        final = d_rt[-1]
+        settled = (np.abs(d_rt - final) <= band * final).all(axis=1)
+        settled_to_end = np.logical_and.accumulate(settled[::-1])[::-1]
+        k_end = _first_true(settled_to_end & (index >= k_start))
+        deployment_end = float(t[k_end])
+        events.append(
+            PhaseEvent(deployment_end, "deployment_end", _detail_deployment_end(final, band))
+        )
+
+    final_rt = d_rt[-1].copy()
+    final_rr = d_rr[-1].copy()
+    final_rt.setflags(write=False)
+    final_rr.setflags(write=False)
+    first_interval = intervals[0] if intervals else (None, None)
+    return Phases(
+        gathering_end=gathering_end,
+        obstacle_start=first_interval[0],
+        obstacle_end=first_interval[1],
+        deployment_start=deployment_start,
+        deployment_end=deployment_end,
+        obstacle_intervals=tuple(intervals),
+        min_robot_robot=float(d_rr.min()) if n_pairs else math.inf,
+        min_robot_obstacle=float(d_ro.min()) if d_ro.size else math.inf,
+        final_robot_target=final_rt,
+        final_robot_robot=final_rr,
+        events=_sorted_events(events),
+    )
+
+
+def phase_at(phases: Phases, t: ArrayLike) -> NDArray[np.int8]:
+    """Per-sample phase labels, for plots, logs and ``Trajectory.phase``.
+
+    Labels: 0 gathering (before ``gathering_end``), 1 formation travel, 2 obstacle avoidance
+    (``start <= t < end`` of any interval, open intervals last forever), 3 deployment
+    (``t >= deployment_start``), 4 deployed (``t >= deployment_end``). Phases can overlap (a
+    robot may enter a repulsive region before the swarm has gathered, or during deployment);
+    the label is then the highest active one, i.e. the latest phase of the paper's sequence
+    gathering → travel → avoidance → deployment → deployed.
+
+    Args:
+        phases: Result of :class:`PhaseTracker` or :func:`phases_from_trajectory`.
+        t: Times ``(T,)`` [s], usually the sample times of the run.
+
+    Returns:
+        Labels ``(T,)`` as ``int8``; names in :data:`PHASE_NAMES`.
+    """
+    t = np.asarray(t, dtype=float)
+    labels = np.full(t.shape, GATHERING, dtype=np.int8)
+    if phases.gathering_end is not None:
+        labels[t >= phases.gathering_end] = TRAVEL
+    for start, end in phases.obstacle_intervals:
+        active = t >= start if end is None else (t >= start) & (t < end)
+        labels[active] = AVOIDANCE
+    if phases.deployment_start is not None:
+        labels[t >= phases.deployment_start] = DEPLOYMENT
+    if phases.deployment_end is not None:
+        labels[t >= phases.deployment_end] = DEPLOYED
+    return labels

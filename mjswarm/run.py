@@ -1,0 +1,244 @@
+"""One swarm run of a scenario: field + controller in the MuJoCo loop, phases, summary.
+
+``run_scenario(scenario)`` compiles the model, runs the closed loop with the online
+:class:`~mjswarm.phases.PhaseTracker` as an observer and returns a :class:`RunResult` whose
+``summary()`` is what ``mjswarm run --json`` prints (seconds and metres; ``None`` for a phase
+that never happened).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from mjswarm import fields
+from mjswarm.config import ConfigError, Scenario
+from mjswarm.controllers import make_controller
+from mjswarm.model import build_model
+from mjswarm.phases import Phases, PhaseTracker
+from mjswarm.simulation import ChunkObserver, SampleObserver, Simulation, Trajectory
+
+
+def controller_params(scenario: Scenario) -> dict[str, Any]:
+    """The keyword arguments of the scenario's controller (only those its kind takes)."""
+    c = scenario.controller
+    if c.kind == "pid":
+        return {
+            "kp": c.kp,
+            "ki": c.ki,
+            "kd": c.kd,
+            "derivative": c.derivative,
+            "derivative_start": c.derivative_start,
+            "derivative_tau": c.derivative_tau,
+        }
+    return {
+        "surface": c.surface,
+        "switching": c.switching,
+        "k_sw": c.k_sw,
+        "omega": c.omega,
+        "gamma": c.gamma,
+        "switching_norm": c.switching_norm,
+        "friction": scenario.plant.friction,
+        "mass": scenario.plant.mass,
+    }
+
+
+def make_speed_controller(scenario: Scenario):
+    try:
+        return make_controller(scenario.controller.kind, **controller_params(scenario))
+    except (ValueError, TypeError) as e:
+        raise ConfigError(str(e)) from None
+
+
+def make_field(scenario: Scenario):
+    """The scenario's potential field object (validated)."""
+    f, d_des = scenario.field, scenario.formation.desired_distance
+    try:
+        if f.kind == "elkilany2020":
+            return fields.Elkilany2020(
+                d_des=d_des,
+                d_lim_target=f.d_lim_target,
+                d_lim_obstacle=f.d_lim_obstacle,
+                sensing_range=f.sensing_range,
+            )
+        return fields.Merheb2018(
+            d_des=d_des,
+            beta=f.beta,
+            alpha=f.alpha,
+            b=f.b,
+            c=f.c,
+            c_obstacle=f.c_obstacle,
+            variant=f.variant,
+            sensing_range=f.sensing_range,
+        )
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def make_reference(scenario: Scenario) -> Callable:
+    """The reference source for the control callback: the field's ``v_ref`` and its analytic
+    time derivative, clipped to the speed limit (``fields.clip_speed``)."""
+    field = make_field(scenario)
+    target = np.asarray(scenario.target.position, float)
+    obstacles = np.asarray([o.position for o in scenario.obstacles], float).reshape(-1, 2)
+    v_max = scenario.plant.max_speed
+    core = _field_core(field)
+
+    def reference(t: float, pos: np.ndarray, vel: np.ndarray):
+        v_ref, dv_ref = core(pos, vel, target, obstacles)
+        return fields.clip_speed(v_ref, dv_ref, v_max)
+
+    return reference
+
+
+def _field_core(field) -> Callable:
+    """Bind a field's parameters to its plain hot-path function."""
+    if isinstance(field, fields.Elkilany2020):
+        p = (field.d_des, field.d_lim_target, field.d_lim_obstacle, field.sensing_range)
+        return lambda pos, vel, tg, ob: fields.elkilany2020(pos, vel, tg, ob, *p)
+    fn = fields.merheb2018 if field.variant == "gazi_passino" else fields.merheb2018_printed
+    p = (field.d_des, field.beta, field.alpha, field.b, field.c, field.c_obstacle)
+    rng = field.sensing_range
+    return lambda pos, vel, tg, ob: fn(pos, vel, tg, ob, *p, rng)
+
+
+def make_tracker(scenario: Scenario) -> PhaseTracker:
+    return PhaseTracker(
+        scenario.target.position,
+        np.asarray([o.position for o in scenario.obstacles], float).reshape(-1, 2),
+        repulsion_radius=scenario.field.d_lim_obstacle,
+        desired_distance=scenario.formation.desired_distance,
+        gathering_tolerance=scenario.formation.gathering_tolerance,
+        gathering_window=scenario.formation.gathering_window,
+        deploy_distance=scenario.target.deploy_distance,
+        settle_band=scenario.formation.settle_band,
+    )
+
+
+def make_simulation(
+    scenario: Scenario,
+    *,
+    model: mujoco.MjModel | None = None,
+    observers: Sequence[SampleObserver] = (),
+    chunk_observers: Sequence[ChunkObserver] = (),
+    progress: Callable[[float], None] | None = None,
+) -> Simulation:
+    """The closed-loop simulation of ``scenario`` (field reference + speed controller)."""
+    return Simulation(
+        model if model is not None else build_model(scenario),
+        plant=scenario.plant,
+        reference=make_reference(scenario),
+        controller=make_speed_controller(scenario),
+        duration=scenario.duration,
+        observers=observers,
+        chunk_observers=chunk_observers,
+        progress=progress,
+    )
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    trajectory: Trajectory
+    phases: Phases
+    wall_time: float  # [s]
+
+    def summary(self) -> dict[str, Any]:
+        """The run's JSON summary (``mjswarm run --json``)."""
+        s, tr, ph = self.scenario, self.trajectory, self.phases
+        d = ph.to_dict()
+        return {
+            "scenario": s.name,
+            "field": s.field.kind,
+            "controller": s.controller.kind,
+            "n_robots": s.n_robots,
+            "n_obstacles": len(s.obstacles),
+            "duration": s.duration,
+            "timestep": s.timestep,
+            "phases": {
+                k: d[k]
+                for k in (
+                    "gathering_end",
+                    "obstacle_start",
+                    "obstacle_end",
+                    "deployment_start",
+                    "deployment_end",
+                )
+            },
+            "final_robot_target": d["final_robot_target"],
+            "final_robot_robot": d["final_robot_robot"],
+            "min_robot_robot": d["min_robot_robot"],
+            "min_robot_obstacle": d["min_robot_obstacle"],
+            "collisions": len(tr.collisions),
+            "max_force": float(np.linalg.norm(tr.u, axis=-1).max()),
+            "max_speed": float(np.linalg.norm(tr.vel, axis=-1).max()),
+            "wall_time": round(self.wall_time, 3),
+        }
+
+
+def run_scenario(
+    scenario: Scenario,
+    *,
+    observers: Sequence[SampleObserver] = (),
+    chunk_observers: Sequence[ChunkObserver] = (),
+    progress: Callable[[float], None] | None = None,
+) -> RunResult:
+    """Simulate ``scenario`` and track its phases online.
+
+    Raises:
+        SimulationError: the run diverged; ``partial`` holds the samples up to then.
+    """
+    tracker = make_tracker(scenario)
+    sim = make_simulation(
+        scenario,
+        observers=[tracker, *observers],
+        chunk_observers=chunk_observers,
+        progress=progress,
+    )
+    start = time.perf_counter()
+    traj = sim.run()
+    return RunResult(scenario, traj, tracker.finish(), time.perf_counter() - start)
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """A Table-III-style text summary of one run."""
+
+    def sec(x):
+        return "never" if x is None else f"{x:.2f} s"
+
+    ph = summary["phases"]
+    rt, rr = summary["final_robot_target"], summary["final_robot_robot"]
+    lines = [
+        f"scenario {summary['scenario']}: field {summary['field']}, controller "
+        f"{summary['controller']}, {summary['n_robots']} robots, {summary['duration']:g} s "
+        f"at dt = {summary['timestep']:g} s",
+        f"  aggregation (gathering) time       {sec(ph['gathering_end'])}",
+        f"  obstacle avoidance start           {sec(ph['obstacle_start'])}",
+        f"  obstacle avoidance end             {sec(ph['obstacle_end'])}",
+        f"  deployment start                   {sec(ph['deployment_start'])}",
+        f"  deployment end                     {sec(ph['deployment_end'])}",
+        f"  final robot-target distance        {_span(rt)} m",
+        f"  final robot-robot distance         {_span(rr)} m",
+        f"  min robot-robot / robot-obstacle   {_num(summary['min_robot_robot'])} / "
+        f"{_num(summary['min_robot_obstacle'])} m",
+        f"  collisions {summary['collisions']}, max |u| {summary['max_force']:.2f} N, "
+        f"max speed {summary['max_speed']:.2f} m/s, wall {summary['wall_time']:.1f} s",
+    ]
+    return "\n".join(lines)
+
+
+def _num(x) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isinf(x)) else f"{x:.3f}"
+
+
+def _span(values: list[float]) -> str:
+    if not values:
+        return "-"
+    lo, hi = min(values), max(values)
+    return f"{lo:.3f}" if hi - lo < 5e-4 else f"{lo:.3f}..{hi:.3f}"

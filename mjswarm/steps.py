@@ -1,0 +1,220 @@
+"""The step-response study of Section IV: Tables I (PID) and II (SMC) regenerated in MuJoCo.
+
+One robot in the MuJoCo model, at rest, gets ``v_ref`` stepped from 0 to ``step`` [m/s] along
+one axis at t = 0; the speed controller runs inside ``mjcb_control`` through the same
+:class:`~mjswarm.simulation.Simulation` as the swarm (friction in ``mjcb_passive``, 15 N
+saturation, 25 m/s limit). The metrics are MATLAB ``stepinfo``'s (:mod:`mjswarm.stepinfo`) with
+``reference = step``, so a steady-state error outside the 2 % band gives NaN as the paper prints.
+
+Table I cannot be reproduced with the stated plant ``c = 0.01``: the PI (2, 5) row overshoots
+~33 % instead of 7.74 %, and P-only settles (0.12 % error) where the paper prints NaN. With
+``c = 1`` (``k = |v|``, Assumption I's ``/100`` not applied) it comes close, so Table I is
+reported for both plants. Table II does not depend on ``c``: the sliding-mode law cancels the
+friction exactly (its model's ``c`` is the plant's).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mjswarm.config import Plant, Robots, Scenario
+from mjswarm.controllers import PID, SlidingMode
+from mjswarm.model import build_model
+from mjswarm.simulation import Simulation
+from mjswarm.stepinfo import step_info
+
+TABLE_I_FRICTIONS = (0.01, 1.0)  # the stated plant, and the one that matches Table I
+
+
+@dataclass(frozen=True)
+class StepReference:
+    """``v_ref = step`` along ``axis`` for t >= 0 (the step happens at t = 0), ``dv_ref = 0``."""
+
+    step: float = 1.0  # [m/s]
+    axis: int = 0
+
+    def __call__(self, t: float, pos: np.ndarray, vel: np.ndarray):
+        v_ref = np.zeros_like(pos)
+        v_ref[:, self.axis] = self.step
+        return v_ref, np.zeros_like(pos)
+
+
+def step_scenario(*, friction: float, duration: float, timestep: float) -> Scenario:
+    """One robot at the origin, no obstacle, the given plant friction."""
+    return Scenario(
+        name="step",
+        duration=duration,
+        timestep=timestep,
+        robots=Robots(initial=((0.0, 0.0),)),
+        obstacles=(),
+        plant=Plant(friction=friction),
+    )
+
+
+def step_response(
+    controller,
+    *,
+    friction: float = 0.01,
+    step: float = 1.0,
+    axis: int = 0,
+    duration: float = 20.0,
+    timestep: float = 0.001,
+):
+    """Simulate a velocity step in MuJoCo; returns the robot's :class:`Trajectory`."""
+    if axis not in (0, 1):
+        raise ValueError(f"axis must be 0 (x) or 1 (y), got {axis!r}")
+    if not (math.isfinite(step) and step != 0):
+        raise ValueError(f"step must be a finite non-zero speed [m/s], got {step!r}")
+    scenario = step_scenario(friction=friction, duration=duration, timestep=timestep)
+    sim = Simulation(
+        build_model(scenario),
+        plant=scenario.plant,
+        reference=StepReference(step, axis),
+        controller=controller,
+        duration=duration,
+    )
+    return sim.run()
+
+
+def measure(traj, *, step: float = 1.0, axis: int = 0) -> dict[str, float]:
+    """stepinfo metrics of the robot's speed along ``axis``."""
+    info = step_info(traj.t, traj.vel[:, 0, axis], y_initial=0.0, reference=step)
+    return {
+        "settling_time": info.settling_time,
+        "overshoot": info.overshoot,
+        "rise_time": info.rise_time,
+    }
+
+
+def _paper(row) -> dict[str, float]:
+    return {
+        "settling_time": row.settling_time,
+        "overshoot": row.overshoot,
+        "rise_time": row.rise_time,
+    }
+
+
+def study(
+    *, duration: float = 15.0, timestep: float = 0.001, step: float = 1.0, keep: bool = False
+) -> list[dict[str, Any]]:
+    """Every row of Tables I (for each friction in ``TABLE_I_FRICTIONS``) and II.
+
+    Returns rows ``{"table", "controller", "params", "friction", "settling_time", "overshoot",
+    "rise_time", "paper": {...}}``; with ``keep`` each row also holds its ``"trajectory"``.
+    """
+    rows = []
+    for friction in TABLE_I_FRICTIONS:
+        for r in PID.TABLE_I:
+            params = {"kp": r.kp, "ki": r.ki, "kd": r.kd}
+            traj = step_response(
+                PID(**params), friction=friction, step=step, duration=duration, timestep=timestep
+            )
+            rows.append(_row("I", "pid", params, friction, traj, r, step, keep))
+    for r in SlidingMode.TABLE_II:
+        params = r.params()
+        ctrl = SlidingMode(**params, friction=0.01)
+        traj = step_response(ctrl, friction=0.01, step=step, duration=duration, timestep=timestep)
+        if r.omega_printed != r.omega:
+            params = {**params, "omega_printed": r.omega_printed}
+        rows.append(_row("II", "smc", params, 0.01, traj, r, step, keep))
+    return rows
+
+
+def _row(table, controller, params, friction, traj, paper_row, step, keep) -> dict[str, Any]:
+    row = {
+        "table": table,
+        "controller": controller,
+        "params": params,
+        "friction": friction,
+        **measure(traj, step=step),
+        "paper": _paper(paper_row),
+    }
+    if keep:
+        row["trajectory"] = traj
+    return row
+
+
+def json_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows without trajectories and with NaN as None (JSON has no NaN)."""
+
+    def clean(x):
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items() if k != "trajectory"}
+        if isinstance(x, float) and math.isnan(x):
+            return None
+        return x
+
+    return [clean(r) for r in rows]
+
+
+def _label(row) -> str:
+    p = row["params"]
+    if row["controller"] == "pid":
+        return f"PID ({p['kp']:g}, {p['ki']:g}, {p['kd']:g})"
+    sw = p["switching"] + (f" Ω={p['omega']:g}" if "omega" in p else "")
+    if "omega_printed" in p:
+        sw += f" (printed {p['omega_printed']:g})"
+    return f"S{p['surface']} {sw}"
+
+
+def _cell(value, paper, fmt) -> str:
+    def f(x):
+        return "NaN" if x is None or math.isnan(x) else format(x, fmt)
+
+    diff = (
+        "" if (value is None or paper is None or math.isnan(value) or math.isnan(paper))
+        else f"{value - paper:+{fmt}}"
+    )  # fmt: skip
+    return f"{f(paper):>6} {f(value):>6} {diff:>7}"
+
+
+def format_tables(rows: list[dict[str, Any]]) -> str:
+    """Tables I and II as text: paper | mjswarm | difference per cell."""
+    head = (
+        f"{'':34} {'settling time [s]':^21} {'overshoot [%]':^21} {'rise time [s]':^21}\n"
+        f"{'':34} " + " ".join(f"{'paper':>6} {'ours':>6} {'diff':>7}" for _ in range(3))
+    )
+    out = []
+    groups = [("I", f) for f in TABLE_I_FRICTIONS] + [("II", 0.01)]
+    for table, friction in groups:
+        sel = [r for r in rows if r["table"] == table and r["friction"] == friction]
+        if not sel:
+            continue
+        title = {
+            ("I", 0.01): "Table I (PID), stated plant c = 0.01 (k = |v|/100)",
+            ("I", 1.0): "Table I (PID), c = 1 (k = |v|, the /100 not applied): matches the paper",
+        }.get((table, friction), "Table II (SMC), c = 0.01, gamma = 2, k_sw = 2")
+        out.append(title)
+        out.append(head)
+        for r in sel:
+            p = r["paper"]
+            cells = [
+                _cell(r["settling_time"], p["settling_time"], ".2f"),
+                _cell(r["overshoot"], p["overshoot"], ".2f"),
+                _cell(r["rise_time"], p["rise_time"], ".2f"),
+            ]
+            out.append(f"{_label(r):34} " + " ".join(cells))
+        out.append("")
+    return "\n".join(out)
+
+
+NOTES = """\
+Notes:
+* Table I: the stated plant (c = 0.01) cannot give the printed rows (PI (2, 5) overshoots ~33 %,
+  P-only settles with a 0.1 % error where NaN is printed). With c = 1 (k = |v|, Assumption I's
+  /100 not applied) the rows match within 0.05 s / 0.1 pp, except PID (8, 5, 0) settling
+  (1.70 s vs 1.31 s printed). Table II is unaffected: the SMC law cancels the friction exactly.
+* Table II row 4 (S2, fraction, Omega = 2): overshoot and rise time match, but the response
+  settles at ~4.3 s; the printed 1.46 s repeats row 5's value (likely a copy error).
+* Row 8 prints Omega = 2; its numbers fit Omega = 5, which is used.
+* Horizon 15 s: rows 7 and 8 settle slowly and stepinfo takes y_final from the last sample, so
+  their numbers depend on the horizon. 15 s reproduces both (9.92 / 0 / 5.82 and 6.61 / 8.55 /
+  0.73 against the printed 9.91 / 0 / 5.82 and 6.60 / 8.53 / 0.72); row 7's closed form
+  t(e) = ((1 - e) + Omega ln(1/e)) / k_sw with y_final = 1 gives 10.27 s / 5.89 s, a 20 s
+  horizon 10.22 s / 5.88 s. The other rows do not depend on the horizon.
+* Settling band +-2 %, rise 10-90 %, overshoot in % of the final value (MATLAB stepinfo);
+  step 1 m/s at t = 0, dt = 1 ms, 15 s horizon, in MuJoCo through the real callbacks."""
