@@ -1,0 +1,238 @@
+"""Figures of the paper, regenerated as PNG with matplotlib (Agg, no display needed).
+
+* :func:`write_step_figures`: step responses of Table I and II rows, Fig. 2 (sliding-surface
+  phase portraits with sign switching, both surfaces) and Fig. 3 (switching functions).
+* :func:`plot_run`: Figs. 4 and 5 — (a) paths, (b) robot-target, (c) robot-obstacle (nearest)
+  and (d) robot-robot distances against time, desired distances dashed, phases shaded.
+* :func:`plot_paths`: paths of several runs side by side (Fig. 6).
+
+Every function writes its file and returns the path.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjswarm.controllers import SlidingMode, switching_value  # noqa: E402
+from mjswarm.model import robot_color  # noqa: E402
+
+PHASE_SHADES = {  # (start key, end key, colour, label)
+    "gathering": (None, "gathering_end", "#9ecae1", "gathering"),
+    "obstacle": ("obstacle_start", "obstacle_end", "#fdae6b", "obstacle avoidance"),
+    "deployment": ("deployment_start", "deployment_end", "#a1d99b", "deployment"),
+}
+
+
+def _save(fig, path: str | os.PathLike) -> str:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial.png")
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    os.replace(tmp, path)
+    return str(path)
+
+
+# --- step responses, Figs. 2 and 3 -----------------------------------------------------------
+
+
+def _row_label(row) -> str:
+    from mjswarm.steps import _label
+
+    return _label(row)
+
+
+def plot_step_responses(rows, path, *, title: str) -> str:
+    """Speed against time for each row (rows hold ``"trajectory"``), step at t = 0."""
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for row in rows:
+        tr = row["trajectory"]
+        ax.plot(tr.t, tr.vel[:, 0, 0], label=_row_label(row), lw=1.4)
+    ax.axhline(1.0, color="k", ls="--", lw=0.8, label="reference 1 m/s")
+    ax.axhspan(0.98, 1.02, color="0.85", zorder=0, label="±2 % band")
+    ax.set(xlabel="time [s]", ylabel="speed [m/s]", title=title)
+    ax.set_xlim(0, min(float(rows[0]["trajectory"].t[-1]), 12.0))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    return _save(fig, path)
+
+
+def plot_phase_portraits(path, *, duration: float = 3.0, timestep: float = 0.001) -> str:
+    """Fig. 2: S against dS/dt for sign switching on (a) S1 and (b) S2 (chattering visible)."""
+    from mjswarm.steps import step_response
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    for ax, surface in zip(axes, (1, 2), strict=True):
+        ctrl = SlidingMode(surface=surface, switching="sign")
+        tr = step_response(ctrl, duration=duration, timestep=timestep)
+        e = tr.vel[:, 0, 0] - 1.0  # e_s = v - v_ref
+        s = e if surface == 1 else e + ctrl.gamma * np.cumsum(e) * timestep
+        ds = np.gradient(s, tr.t)
+        ax.plot(s, ds, lw=0.8, color="C0")
+        ax.plot(s[0], ds[0], "o", color="C3", label="start")
+        ax.axhline(0, color="k", lw=0.5)
+        ax.axvline(0, color="k", lw=0.5)
+        ax.set(
+            xlabel=f"S{surface} [m/s]",
+            ylabel=f"dS{surface}/dt [m/s²]",
+            title=f"({'ab'[surface - 1]}) surface S{surface}, sign switching",
+        )
+        inset = ax.inset_axes([0.55, 0.12, 0.4, 0.35])
+        late = tr.t > duration - 0.02
+        inset.plot(tr.t[late], s[late], lw=0.8)
+        inset.set_title("chattering on S = 0", fontsize=7)
+        inset.tick_params(labelsize=6)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper left")
+    return _save(fig, path)
+
+
+def plot_switching_functions(path, *, k_sw: float = 2.0, omegas=(0.5, 2.0, 5.0)) -> str:
+    """Fig. 3: the switching functions against S (sign, tanh, S/(|S| + Omega))."""
+    s = np.linspace(-10, 10, 2001)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(s, switching_value(s, "sign", k_sw), label="sign (eq. 18)", lw=1.5)
+    ax.plot(s, switching_value(s, "tanh", k_sw), label="tanh (eq. 19)", lw=1.5)
+    for om in omegas:
+        ax.plot(s, switching_value(s, "fraction", k_sw, om), label=f"S/(|S|+Ω), Ω={om:g}")
+    ax.set(xlabel="S", ylabel="switching force [N]", title=f"Switching functions, k_sw = {k_sw:g}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def write_step_figures(rows, out_dir) -> list[str]:
+    """All step-study figures into ``out_dir``; ``rows`` from ``steps.study(keep=True)``."""
+    out = Path(out_dir)
+    paths = []
+    for friction in sorted({r["friction"] for r in rows if r["table"] == "I"}):
+        sel = [r for r in rows if r["table"] == "I" and r["friction"] == friction]
+        paths.append(
+            plot_step_responses(
+                sel,
+                out / f"table1_pid_steps_c{friction:g}.png",
+                title=f"Table I: PID step responses, friction c = {friction:g}",
+            )
+        )
+    sel = [r for r in rows if r["table"] == "II"]
+    if sel:
+        paths.append(
+            plot_step_responses(
+                sel, out / "table2_smc_steps.png", title="Table II: SMC step responses"
+            )
+        )
+    paths.append(plot_phase_portraits(out / "fig2_phase_portraits.png"))
+    paths.append(plot_switching_functions(out / "fig3_switching_functions.png"))
+    return paths
+
+
+# --- swarm runs, Figs. 4-6 -------------------------------------------------------------------
+
+
+def _shade_phases(ax, phases: dict, t_end: float) -> None:
+    for start_key, end_key, colour, label in PHASE_SHADES.values():
+        start = 0.0 if start_key is None else phases.get(start_key)
+        end = phases.get(end_key)
+        if start is None:
+            continue
+        ax.axvspan(start, t_end if end is None else end, color=colour, alpha=0.35, lw=0,
+                   label=label)  # fmt: skip
+
+
+def distance_series(result) -> dict[str, np.ndarray]:
+    """Robot-target (T, N), nearest robot-obstacle (T, N) and robot-robot (T, P) distances."""
+    tr, s = result.trajectory, result.scenario
+    pos = tr.pos
+    target = np.asarray(s.target.position)
+    d_rt = np.linalg.norm(pos - target, axis=-1)
+    obstacles = np.asarray([o.position for o in s.obstacles], float).reshape(-1, 2)
+    if len(obstacles):
+        d_ro = np.linalg.norm(pos[:, :, None, :] - obstacles[None, None], axis=-1).min(axis=-1)
+    else:
+        d_ro = np.full(d_rt.shape, np.inf)
+    i, j = np.triu_indices(s.n_robots, 1)
+    d_rr = np.linalg.norm(pos[:, i] - pos[:, j], axis=-1)
+    return {"robot_target": d_rt, "robot_obstacle": d_ro, "robot_robot": d_rr, "pairs": (i, j)}
+
+
+def _draw_paths(ax, result, *, title: str) -> None:
+    s, tr = result.scenario, result.trajectory
+    n = s.n_robots
+    for k, ob in enumerate(s.obstacles):
+        ax.add_patch(
+            plt.Circle(ob.position, s.field.d_lim_obstacle, color="#e6550d", alpha=0.12, lw=0,
+                       label="repulsive region" if k == 0 else None)  # fmt: skip
+        )
+        ax.plot(*ob.position, "kx", ms=8, mew=2, label="obstacle" if k == 0 else None)
+    for i in range(n):
+        colour = robot_color(i, n)
+        label = f"robot {i + 1}" if n <= 10 else None
+        ax.plot(tr.pos[:, i, 0], tr.pos[:, i, 1], color=colour, lw=1.3, label=label)
+        ax.plot(*tr.pos[0, i], "o", color=colour, ms=5)
+        ax.plot(*tr.pos[-1, i], "s", color=colour, ms=5)
+    ax.plot(*s.target.position, "*", color="#31a354", ms=14, label="target")
+    circle = plt.Circle(s.target.position, s.target.deploy_distance, fill=False, ls="--",
+                        color="#31a354", lw=1, label=f"deploy distance {s.target.deploy_distance:g} m")  # fmt: skip
+    ax.add_patch(circle)
+    ax.set(xlabel="x [m]", ylabel="y [m]", title=title)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+
+
+def plot_run(result, path, *, title: str | None = None) -> str:
+    """Figs. 4/5: (a) paths, (b) robot-target, (c) robot-obstacle, (d) robot-robot distances."""
+    s, tr = result.scenario, result.trajectory
+    phases = result.summary()["phases"]
+    dist = distance_series(result)
+    n = s.n_robots
+    fig, axes = plt.subplots(2, 2, figsize=(12, 9))
+    title = title or f"{s.name}: {s.field.kind} + {s.controller.kind}"
+    _draw_paths(axes[0, 0], result, title=f"(a) swarm motion — {title}")
+    axes[0, 0].legend(fontsize=7, loc="best")
+    t_end = float(tr.t[-1])
+    panels = [
+        (axes[0, 1], dist["robot_target"], "(b) robot–target distance",
+         [(s.target.deploy_distance, "deploy distance")]),
+        (axes[1, 0], dist["robot_obstacle"], "(c) robot–obstacle distance (nearest)",
+         [(s.field.d_lim_obstacle, "repulsive region d_lim_o")]),
+        (axes[1, 1], dist["robot_robot"], "(d) robot–robot distance",
+         [(s.formation.desired_distance, "desired d_des")]),
+    ]  # fmt: skip
+    i_idx, j_idx = dist["pairs"]
+    for ax, series, name, refs in panels:
+        _shade_phases(ax, phases, t_end)
+        if series.shape[1] and np.isfinite(series).any():
+            for k in range(series.shape[1]):
+                if name.startswith("(d)"):
+                    label = f"robots {i_idx[k] + 1}–{j_idx[k] + 1}" if k < 10 else None
+                    colour = f"C{k % 10}"
+                else:
+                    label = f"robot {k + 1}" if k < 10 else None
+                    colour = robot_color(k, n)
+                ax.plot(tr.t, series[:, k], color=colour, lw=1.2, label=label)
+        for value, label in refs:
+            ax.axhline(value, color="k", ls="--", lw=1, label=f"{label} = {value:g} m")
+        ax.set(xlabel="time [s]", ylabel="distance [m]", title=name)
+        ax.set_xlim(0, t_end)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    return _save(fig, path)
+
+
+def plot_paths(results, path, *, titles, suptitle: str | None = None) -> str:
+    """Paths of several runs side by side (Fig. 6)."""
+    fig, axes = plt.subplots(1, len(results), figsize=(6 * len(results), 5.5), squeeze=False)
+    for ax, result, title in zip(axes[0], results, titles, strict=True):
+        _draw_paths(ax, result, title=title)
+        ax.legend(fontsize=7, loc="best")
+    if suptitle:
+        fig.suptitle(suptitle)
+    return _save(fig, path)
+
