@@ -152,10 +152,10 @@ class Field:
     sensing_range: float = math.inf  # [m] neighbours/obstacles farther than this are not sensed
     variant: str = "gazi_passino"  # merheb2018 reading of eqs. 4 and 6
     beta: float = 1.0
-    alpha: float = 400.0
+    alpha: float = 100.0
     b: float = 1.0
     c: float = 37.66
-    c_obstacle: float = 10.0
+    c_obstacle: float = 8.0
 
     def __post_init__(self) -> None:
         _choice("field.kind", self.kind, FIELD_KINDS)

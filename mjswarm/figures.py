@@ -167,8 +167,14 @@ def _draw_paths(ax, result, *, title: str) -> None:
     n = s.n_robots
     for k, ob in enumerate(s.obstacles):
         ax.add_patch(
-            plt.Circle(ob.position, s.field.d_lim_obstacle, color="#e6550d", alpha=0.12, lw=0,
-                       label="repulsive region" if k == 0 else None)  # fmt: skip
+            plt.Circle(
+                ob.position,
+                s.field.d_lim_obstacle,
+                color="#e6550d",
+                alpha=0.12,
+                lw=0,
+                label="repulsive region" if k == 0 else None,
+            )  # fmt: skip
         )
         ax.plot(*ob.position, "kx", ms=8, mew=2, label="obstacle" if k == 0 else None)
     for i in range(n):
@@ -178,8 +184,9 @@ def _draw_paths(ax, result, *, title: str) -> None:
         ax.plot(*tr.pos[0, i], "o", color=colour, ms=5)
         ax.plot(*tr.pos[-1, i], "s", color=colour, ms=5)
     ax.plot(*s.target.position, "*", color="#31a354", ms=14, label="target")
-    circle = plt.Circle(s.target.position, s.target.deploy_distance, fill=False, ls="--",
-                        color="#31a354", lw=1, label=f"deploy distance {s.target.deploy_distance:g} m")  # fmt: skip
+    d = s.target.deploy_distance
+    label = f"deploy distance {d:g} m"
+    circle = plt.Circle(s.target.position, d, fill=False, ls="--", color="#31a354", label=label)
     ax.add_patch(circle)
     ax.set(xlabel="x [m]", ylabel="y [m]", title=title)
     ax.set_aspect("equal", adjustable="datalim")
@@ -235,4 +242,3 @@ def plot_paths(results, path, *, titles, suptitle: str | None = None) -> str:
     if suptitle:
         fig.suptitle(suptitle)
     return _save(fig, path)
-

@@ -175,11 +175,36 @@ class RunResult:
             "final_robot_robot": d["final_robot_robot"],
             "min_robot_robot": d["min_robot_robot"],
             "min_robot_obstacle": d["min_robot_obstacle"],
+            "formation": formation_verdict(
+                d["final_robot_robot"],
+                d["final_robot_target"],
+                s.formation.desired_distance,
+                s.target.deploy_distance,
+            ),
             "collisions": len(tr.collisions),
             "max_force": float(np.linalg.norm(tr.u, axis=-1).max()),
             "max_speed": float(np.linalg.norm(tr.vel, axis=-1).max()),
             "wall_time": round(self.wall_time, 3),
         }
+
+
+FORMATION_TOLERANCE = 0.10  # relative error under which a final formation counts as achieved
+
+
+def formation_verdict(robot_robot, robot_target, d_des: float, d_target: float) -> dict:
+    """Whether the final formation is the desired one: every robot-robot distance within
+    ``FORMATION_TOLERANCE`` (10 %) of ``d_des`` and every robot-target distance within 10 % of
+    the deployment distance. The paper calls 4.69 m / 2.72 m against 5 m / 2.88 m a success
+    (6 % off) and 2.49 m / 1.44 m a failure (50 % off); 10 % separates the two."""
+    err_rr = max((abs(x - d_des) / d_des for x in robot_robot), default=0.0)
+    err_rt = max((abs(x - d_target) / d_target for x in robot_target), default=0.0)
+    return {
+        "desired_robot_robot": d_des,
+        "desired_robot_target": d_target,
+        "max_relative_error_robot_robot": err_rr,
+        "max_relative_error_robot_target": err_rt,
+        "achieved": bool(err_rr <= FORMATION_TOLERANCE and err_rt <= FORMATION_TOLERANCE),
+    }
 
 
 def run_scenario(
@@ -227,10 +252,19 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"  final robot-robot distance         {_span(rr)} m",
         f"  min robot-robot / robot-obstacle   {_num(summary['min_robot_robot'])} / "
         f"{_num(summary['min_robot_obstacle'])} m",
+        _formation_line(summary),
         f"  collisions {summary['collisions']}, max |u| {summary['max_force']:.2f} N, "
         f"max speed {summary['max_speed']:.2f} m/s, wall {summary['wall_time']:.1f} s",
     ]
     return "\n".join(lines)
+
+
+def _formation_line(summary) -> str:
+    f = summary["formation"]
+    want = f"{f['desired_robot_robot']:g} m / {f['desired_robot_target']:g} m"
+    if f["achieved"]:
+        return f"  formation achieved: within 10 % of the desired {want}"
+    return f"  formation misses the desired {want} (robot-robot / robot-target)"
 
 
 def _num(x) -> str:

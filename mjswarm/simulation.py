@@ -31,7 +31,13 @@ from mjswarm.config import Plant
 from mjswarm.model import initial_data
 from mjswarm.plant import drive_force, friction_force
 
-DIVERGENCE_LIMIT = 1e6  # [m] a robot farther than this from the origin has diverged
+DIVERGENCE_LIMIT = 1e6  # [m], [m/s]: a robot farther or faster than this has diverged
+_BAD_STATE = [  # MuJoCo warnings after which it silently resets state or zeroes controls
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+    int(mujoco.mjtWarning.mjWARN_BADCTRL),
+]
 
 
 class SimulationError(RuntimeError):
@@ -246,10 +252,15 @@ class Simulation:
                 pos = d.qpos.reshape(n, 2)
                 traj.pos[k] = pos
                 traj.vel[k] = d.qvel.reshape(n, 2)
-                if not np.isfinite(d.qpos).all() or np.abs(d.qpos).max() > DIVERGENCE_LIMIT:
+                if (
+                    not np.isfinite(d.qpos).all()
+                    or np.abs(d.qpos).max() > DIVERGENCE_LIMIT
+                    or np.abs(d.qvel).max() > DIVERGENCE_LIMIT
+                    or d.warning.number[_BAD_STATE].any()
+                ):
                     partial = traj.head(k)
                     flush(k)
-                    raise SimulationError(_divergence_message(d.time, pos), partial)
+                    raise SimulationError(_divergence_message(d, n), partial)
                 for obs in self.observers:
                     obs.update(t[k], traj.pos[k])
                 if k < steps:
@@ -272,12 +283,16 @@ class Simulation:
         return traj
 
 
-def _divergence_message(time: float, pos: np.ndarray) -> str:
-    bad = ~np.isfinite(pos).all(axis=1) | (np.abs(pos).max(axis=1) > DIVERGENCE_LIMIT)
-    i = int(np.argmax(bad))
+def _divergence_message(d: mujoco.MjData, n: int) -> str:
+    pos, vel = d.qpos.reshape(n, 2), d.qvel.reshape(n, 2)
+    size = np.maximum(np.abs(pos).max(axis=1), np.abs(vel).max(axis=1) / 1e3)
+    bad = ~np.isfinite(pos).all(axis=1) | ~np.isfinite(vel).all(axis=1) | (size > 1e3)
+    i = int(np.argmax(bad)) if bad.any() else int(np.argmax(np.abs(vel).max(axis=1)))
+    warned = [mujoco.mjtWarning(w).name for w in _BAD_STATE if d.warning.number[w] > 0]
+    why = f"; MuJoCo warned {', '.join(warned)}" if warned else ""
     return (
-        f"run diverged at t = {time:.3f} s: robot {i} is at {pos[i].tolist()} "
-        f"(non-finite or beyond {DIVERGENCE_LIMIT:g} m)"
+        f"run diverged at t = {d.time:.3f} s: robot {i} is at {pos[i].tolist()} m moving at "
+        f"{vel[i].tolist()} m/s (non-finite or beyond {DIVERGENCE_LIMIT:g}){why}"
     )
 
 

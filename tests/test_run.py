@@ -1,0 +1,134 @@
+"""The paper's scenario end to end: Table III, Figs. 4-5 numbers, convergence, determinism."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import paper_run
+
+from mjswarm.cli import main
+from mjswarm.phases import phases_from_trajectory
+from mjswarm.run import run_scenario
+from mjswarm.scenarios import load_scenario, random_positions
+from mjswarm.simulation import SimulationError
+
+PHASES = ("gathering_end", "obstacle_start", "obstacle_end", "deployment_start", "deployment_end")
+TABLE_III = {
+    "pid": (6.31, 11.38, 27.22, 32.54, 55.94),
+    "smc": (8.86, 12.13, 27.65, 33.13, 56.33),
+}
+TOLERANCE = {"pid": 0.3, "smc": 0.8}  # [s]; see docs/paper-notes.md for the SMC's
+
+
+@pytest.mark.parametrize("controller", ["pid", "smc"])
+def test_table_iii_phase_times_and_final_formation(controller):
+    result = paper_run("elkilany2020", controller)
+    s = result.summary()
+    for key, paper in zip(PHASES, TABLE_III[controller], strict=True):
+        assert s["phases"][key] == pytest.approx(paper, abs=TOLERANCE[controller]), key
+    np.testing.assert_allclose(s["final_robot_robot"], 4.69, atol=0.01)
+    np.testing.assert_allclose(s["final_robot_target"], 2.71, atol=0.01)
+    assert s["collisions"] == 0
+    assert s["max_force"] <= 15.0 + 1e-9
+    assert s["max_speed"] <= 25.0 + 1e-9
+    assert s["formation"]["achieved"]
+
+
+def test_merheb_misses_the_desired_formation():
+    result = paper_run("merheb2018", "pid")
+    s = result.summary()
+    np.testing.assert_allclose(s["final_robot_robot"], 2.49, atol=0.02)
+    np.testing.assert_allclose(s["final_robot_target"], 1.44, atol=0.02)
+    assert s["collisions"] == 0
+    assert not s["formation"]["achieved"]
+    from mjswarm.run import format_summary
+
+    assert "misses the desired 5 m / 2.88 m" in format_summary(s)
+
+
+@pytest.mark.parametrize("controller", ["pid", "smc"])
+def test_online_phases_equal_offline_phases(controller):
+    result = paper_run("elkilany2020", controller)
+    s, tr = result.scenario, result.trajectory
+    offline = phases_from_trajectory(
+        tr.t,
+        tr.pos,
+        s.target.position,
+        [o.position for o in s.obstacles],
+        repulsion_radius=s.field.d_lim_obstacle,
+        desired_distance=s.formation.desired_distance,
+        deploy_distance=s.target.deploy_distance,
+    )
+    assert offline.to_dict() == result.phases.to_dict()
+
+
+@pytest.mark.parametrize("controller", ["pid", "smc"])
+def test_halving_the_timestep_keeps_phase_times(controller):
+    coarse = paper_run("elkilany2020", controller, 0.001).summary()["phases"]
+    fine = paper_run("elkilany2020", controller, 0.0005).summary()["phases"]
+    for key in PHASES:
+        assert fine[key] == pytest.approx(coarse[key], abs=0.02), key
+
+
+def test_same_scenario_twice_is_bit_identical():
+    scenario = load_scenario("paper", ["duration=10.0", "controller.kind=smc"])
+    a, b = run_scenario(scenario), run_scenario(scenario)
+    for name in ("pos", "vel", "v_ref", "u"):
+        np.testing.assert_array_equal(getattr(a.trajectory, name), getattr(b.trajectory, name))
+
+
+def test_equilibrium_triangle_from_random_starts():
+    """20 seeded random starts, no obstacle: the same triangle, side 4.688 m +- 0.005."""
+    sides = []
+    for seed in range(20):
+        initial = random_positions(3, seed=seed, low=(-15, -15), high=(15, 15), min_separation=1)
+        scenario = load_scenario(
+            "paper",
+            [f"robots.initial={initial}", "obstacles=[]", "timestep=0.005", "duration=90.0"],
+        )
+        s = run_scenario(scenario).summary()
+        sides.extend(s["final_robot_robot"])
+        np.testing.assert_allclose(s["final_robot_target"], 2.707, atol=0.005)
+    np.testing.assert_allclose(sides, 4.688, atol=0.005)
+
+
+def test_diverging_run_says_when_and_which_robot():
+    scenario = load_scenario(
+        "paper",
+        [
+            "plant.max_force=1e12",
+            "plant.speed_limit=false",
+            "controller.kp=1e4",
+            "controller.ki=0",
+            "controller.kd=0",
+            "timestep=0.01",
+            "duration=10.0",
+        ],
+    )
+    with pytest.raises(SimulationError, match=r"run diverged at t = \d+\.\d+ s: robot \d") as err:
+        run_scenario(scenario)
+    assert err.value.partial is not None and len(err.value.partial) > 1
+
+
+def test_cli_run_json(capsys, tmp_path):
+    code = main(["run", "--set", "duration=5.0", "--json", "--quiet", "--out", str(tmp_path)])
+    assert code == 0
+    s = json.loads(capsys.readouterr().out)
+    assert set(s) >= {
+        "scenario", "field", "controller", "n_robots", "duration", "timestep", "phases",
+        "final_robot_target", "final_robot_robot", "min_robot_robot", "min_robot_obstacle",
+        "collisions", "max_force", "max_speed",
+    }  # fmt: skip
+    assert set(s["phases"]) == set(PHASES)
+    assert s["phases"]["deployment_start"] is None  # 5 s is too short to reach the target
+    with np.load(tmp_path / "trajectory.npz") as z:
+        assert z["pos"].shape == (5001, 3, 2)
+    assert json.loads((tmp_path / "summary.json").read_text())["n_robots"] == 3
+    assert (tmp_path / "fig_run.png").stat().st_size > 10_000
+
+
+def test_cli_run_bad_override_is_one_line(capsys):
+    assert main(["run", "--set", "controller.omega=0", "--controller", "smc", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("mjswarm: error: controller.omega must be > 0")
+    assert "\n" not in err
