@@ -84,6 +84,30 @@ def _cmd_steps(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_paper(args: argparse.Namespace) -> int:
+    from mjswarm.paper import PaperOptions, regenerate
+
+    try:
+        width, height = (int(x) for x in args.video_size.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--video-size must look like 1280x720, got {args.video_size!r}") from None
+    opts = PaperOptions(
+        out=args.out,
+        duration=args.duration,
+        timestep=args.timestep,
+        step_duration=args.step_duration,
+        video=not args.no_video,
+        video_width=width,
+        video_height=height,
+        fps=args.fps,
+        rerun=not args.no_rerun,
+        quiet=args.quiet,
+    )
+    regenerate(opts)
+    print(f"{opts.out}/report.md")
+    return 0
+
+
 def _load(args: argparse.Namespace):
     from mjswarm.scenarios import load_scenario
 
@@ -161,6 +185,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=15.0, help="horizon [s] (default 15)")
     p.add_argument("--timestep", type=float, default=0.001, help="[s] (default 0.001)")
     p.set_defaults(func=_cmd_steps)
+
+    p = sub.add_parser("paper", help="regenerate the paper's tables, figures, video, recording")
+    p.add_argument("--out", default="out/paper", metavar="DIR", help="(default out/paper)")
+    p.add_argument("--duration", type=float, help="swarm run length [s] (default: 80)")
+    p.add_argument("--timestep", type=float, help="physics step [s] (default: 0.001)")
+    p.add_argument("--step-duration", type=float, default=15.0, help="step horizon [s]")
+    p.add_argument("--video-size", default="1280x720", help="WxH, multiples of 16")
+    p.add_argument("--fps", type=int, default=30)
+    p.add_argument("--no-video", action="store_true", help="skip comparison.mp4")
+    p.add_argument("--no-rerun", action="store_true", help="skip paper.rrd")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=_cmd_paper)
     return parser
 
 

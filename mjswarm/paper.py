@@ -1,0 +1,456 @@
+"""``mjswarm paper``: regenerate everything the paper reports, side by side with its numbers.
+
+Stages (each printed with the time it took):
+
+1. tables  — the step-response study (Tables I and II, Figs. 2 and 3, step responses);
+2. runs    — the paper scenario for both fields x both controllers (Table III, Figs. 4 and 5),
+             plus Fig. 6: (a) three obstacles, (b) other initial positions;
+3. figures — PNGs of every run;
+4. rerun   — ``paper.rrd`` with all runs, for the rerun viewer;
+5. video   — ``comparison.mp4``, the 2x2 grid of fields x controllers;
+6. report  — ``report.md`` and ``tables.json``.
+
+Every file is written under a temporary name and renamed when complete, so an interrupted run
+never leaves a half-written file under its final name; finished runs are cached in
+``DIR/.cache`` (keyed by their full scenario) so that re-running the command resumes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjswarm import __version__
+from mjswarm.config import Scenario, scenario_to_dict
+from mjswarm.progress import Progress
+from mjswarm.report import write_json
+from mjswarm.run import RunResult, format_summary, make_tracker, run_scenario
+from mjswarm.scenarios import load_scenario, random_positions
+
+TABLE_III = {  # the paper's Table III
+    "gathering_end": (6.31, 8.86),
+    "obstacle_start": (11.38, 12.13),
+    "obstacle_end": (27.22, 27.65),
+    "deployment_start": (32.54, 33.13),
+    "deployment_end": (55.94, 56.33),
+    "final_robot_target": (2.72, 2.72),
+    "final_robot_robot": (4.69, 4.69),
+}
+TABLE_III_NAMES = {
+    "gathering_end": "Aggregation time [s]",
+    "obstacle_start": "Obstacle avoidance phase start [s]",
+    "obstacle_end": "Obstacle avoidance phase end [s]",
+    "deployment_start": "Deployment phase start [s]",
+    "deployment_end": "Deployment phase end [s]",
+    "final_robot_target": "Final distance robots-target [m]",
+    "final_robot_robot": "Final distance between robots [m]",
+}
+FIG4_PAPER = {"final_robot_target": 1.44, "final_robot_robot": 2.49}  # Section VI, Merheb
+FIELDS = ("elkilany2020", "merheb2018")
+CONTROLLERS = ("pid", "smc")
+
+
+@dataclass(frozen=True)
+class PaperOptions:
+    out: str = "out/paper"
+    duration: float | None = None  # [s], None: the scenario's (80 s)
+    timestep: float | None = None  # [s], None: the scenario's (1 ms)
+    step_duration: float = 15.0  # [s] step-response horizon
+    video: bool = True
+    video_width: int = 1280
+    video_height: int = 720
+    fps: int = 30
+    rerun: bool = True
+    quiet: bool = False
+
+
+def paper_runs(opts: PaperOptions) -> dict[str, Scenario]:
+    """The named scenarios of the paper's simulations."""
+    overrides = []
+    if opts.duration is not None:
+        overrides.append(f"duration={opts.duration}")
+    if opts.timestep is not None:
+        overrides.append(f"timestep={opts.timestep}")
+    runs = {}
+    for field in FIELDS:
+        for ctrl in CONTROLLERS:
+            runs[f"{field}_{ctrl}"] = load_scenario(
+                "paper", [*overrides, f"field.kind={field}", f"controller.kind={ctrl}"]
+            )
+    three = "[{position = [17.976, -3.877]}, {position = [8.0, 6.0]}, {position = [24.0, 5.0]}]"
+    runs["fig6a_obstacles"] = load_scenario(
+        "paper", [*overrides, f"obstacles={three}", "name='fig6a: three obstacles'"]
+    )
+    initial = random_positions(3, seed=6, low=(-15.0, -15.0), high=(0.0, 15.0), min_separation=2)
+    runs["fig6b_initial"] = load_scenario(
+        "paper", [*overrides, f"robots.initial={initial}", "name='fig6b: other start'"]
+    )
+    return runs
+
+
+def _key(scenario: Scenario) -> str:
+    text = json.dumps(scenario_to_dict(scenario), sort_keys=True, default=str)
+    return hashlib.sha256(f"{__version__}{text}".encode()).hexdigest()[:16]
+
+
+def cached_run(scenario: Scenario, cache: Path, progress=None) -> RunResult:
+    """Run ``scenario`` or load its cached trajectory (phases are re-tracked from it)."""
+    from mjswarm.simulation import Trajectory
+
+    path = cache / f"{_key(scenario)}.npz"
+    if path.exists():
+        with np.load(path) as z:
+            traj = Trajectory(z["t"], z["pos"], z["vel"], z["v_ref"], z["u"])
+            traj.collisions = [(float(t), "", "") for t in z["collision_times"]]
+            wall = float(z["wall_time"])
+        tracker = make_tracker(scenario)
+        for k in range(len(traj.t)):
+            tracker.update(traj.t[k], traj.pos[k])
+        return RunResult(scenario, traj, tracker.finish(), wall)
+    result = run_scenario(scenario, progress=progress)
+    cache.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial.npz")
+    tr = result.trajectory
+    np.savez(
+        tmp, t=tr.t, pos=tr.pos, vel=tr.vel, v_ref=tr.v_ref, u=tr.u,
+        collision_times=np.array([c[0] for c in tr.collisions], float),
+        wall_time=result.wall_time,
+    )  # fmt: skip
+    os.replace(tmp, path)
+    return result
+
+
+class Stages:
+    """Prints ``[k/n] stage: what`` lines with the time each stage took."""
+
+    def __init__(self, names: list[str], quiet: bool):
+        self.names, self.quiet = names, quiet
+        self.start = time.perf_counter()
+        self.k = 0
+        self._t = self.start
+
+    def begin(self, what: str) -> None:
+        self.k += 1
+        self._t = time.perf_counter()
+        self.say(f"[{self.k}/{len(self.names)}] {self.names[self.k - 1]}: {what}")
+
+    def end(self) -> None:
+        self.say(f"      done in {time.perf_counter() - self._t:.1f} s")
+
+    def say(self, text: str) -> None:
+        if not self.quiet:
+            print(text, file=sys.stderr, flush=True)
+
+
+def regenerate(opts: PaperOptions) -> dict[str, Any]:
+    """Run every stage and write all outputs into ``opts.out``; returns ``tables.json``."""
+    from mjswarm import figures, steps
+
+    out = Path(opts.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cache = out / ".cache"
+    names = ["tables", "runs", "figures", "rerun", "video", "report"]
+    stages = Stages(names, opts.quiet)
+
+    stages.begin("step responses of Tables I and II")
+    rows = steps.study(duration=opts.step_duration, keep=True)
+    figure_paths = figures.write_step_figures(rows, out)
+    stages.end()
+
+    scenarios = paper_runs(opts)
+    stages.begin(f"{len(scenarios)} swarm runs")
+    results: dict[str, RunResult] = {}
+    for i, (name, scenario) in enumerate(scenarios.items(), start=1):
+        label = f"      run {i}/{len(scenarios)} {name}"
+        with Progress(label, enabled=not opts.quiet) as progress:
+            results[name] = cached_run(scenario, cache, progress)
+    stages.end()
+
+    stages.begin("Figs. 4, 5, 6")
+    figure_paths.append(
+        figures.plot_run(
+            results["merheb2018_pid"],
+            out / "fig4_merheb2018.png",
+            title="Fig. 4: first key study (Merheb 2018), PID",
+        )  # fmt: skip
+    )
+    figure_paths.append(
+        figures.plot_run(
+            results["elkilany2020_pid"],
+            out / "fig5_elkilany2020.png",
+            title="Fig. 5: second key study (Elkilany 2020), PID",
+        )  # fmt: skip
+    )
+    figure_paths.append(
+        figures.plot_run(
+            results["elkilany2020_smc"],
+            out / "fig5_elkilany2020_smc.png",
+            title="Elkilany 2020 with SMC (Table III, right column)",
+        )  # fmt: skip
+    )
+    figure_paths.append(
+        figures.plot_paths(
+            [results["fig6a_obstacles"], results["fig6b_initial"]],
+            out / "fig6_variations.png",
+            titles=["(a) three obstacles", "(b) other initial positions"],
+            suptitle="Fig. 6: Elkilany 2020 + PID",
+        )
+    )
+    stages.end()
+
+    if opts.rerun:
+        stages.begin("paper.rrd")
+        write_recording(results, out / "paper.rrd")
+        stages.end()
+    else:
+        stages.begin("skipped (--no-rerun)")
+    if opts.video:
+        stages.begin(f"comparison.mp4 ({opts.video_width}x{opts.video_height}, {opts.fps} fps)")
+        from mjswarm.video import render_comparison
+
+        grid = [(name.replace("_", " + "), results[name]) for name in
+                ("elkilany2020_pid", "elkilany2020_smc", "merheb2018_pid", "merheb2018_smc")]  # fmt: skip
+        with Progress("      video", enabled=not opts.quiet) as progress:
+            render_comparison(
+                grid, str(out / "comparison.mp4"), width=opts.video_width,
+                height=opts.video_height, fps=opts.fps, progress=progress,
+            )  # fmt: skip
+        stages.end()
+    else:
+        stages.begin("skipped (--no-video)")
+
+    stages.begin("report.md, tables.json")
+    tables = build_tables(rows, results)
+    write_json(tables, out / "tables.json")
+    text = format_report(tables, results, opts, figure_paths, time.perf_counter() - stages.start)
+    tmp = out / "report.md.partial"
+    tmp.write_text(text)
+    os.replace(tmp, out / "report.md")
+    stages.end()
+    stages.say(f"wrote {out}/report.md in {time.perf_counter() - stages.start:.0f} s")
+    return tables
+
+
+def write_recording(results: dict[str, RunResult], path: Path) -> None:
+    """All runs in one ``.rrd``, each under its own entity prefix."""
+    from mjswarm.recording import Recording
+
+    tmp = path.with_name(path.name + ".partial.rrd")
+    with Recording(rrd=str(tmp)) as rec:
+        for name, result in results.items():
+            logger = rec.run_logger(name, result.scenario)
+            logger.on_chunk(result.trajectory, 0, len(result.trajectory))
+            logger.finish(result)
+    os.replace(tmp, path)
+
+
+def build_tables(rows, results: dict[str, RunResult]) -> dict[str, Any]:
+    """The numbers of the report (``tables.json``): one source, the library's own outputs."""
+    from mjswarm.steps import json_rows
+
+    summaries = {name: r.summary() for name, r in results.items()}
+    table3 = []
+    for key, (paper_pid, paper_smc) in TABLE_III.items():
+        row = {"parameter": key, "name": TABLE_III_NAMES[key]}
+        for ctrl, paper in (("pid", paper_pid), ("smc", paper_smc)):
+            s = summaries[f"elkilany2020_{ctrl}"]
+            value = s["phases"][key] if key in s["phases"] else float(np.mean(s[key]))
+            row[ctrl] = {"paper": paper, "mjswarm": value, "difference": _diff(value, paper)}
+        table3.append(row)
+    fig4 = {}
+    for key, paper in FIG4_PAPER.items():
+        value = float(np.mean(summaries["merheb2018_pid"][key]))
+        fig4[key] = {"paper": paper, "mjswarm": value, "difference": _diff(value, paper)}
+    return {
+        "table_i": [r for r in json_rows(rows) if r["table"] == "I"],
+        "table_ii": [r for r in json_rows(rows) if r["table"] == "II"],
+        "table_iii": table3,
+        "fig4_merheb2018": fig4,
+        "runs": summaries,
+        "versions": versions(),
+    }
+
+
+def _diff(value, paper):
+    if value is None or paper is None or (isinstance(paper, float) and math.isnan(paper)):
+        return None
+    return value - paper
+
+
+def versions() -> dict[str, str]:
+    import mujoco
+
+    return {
+        "mjswarm": __version__,
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def _f(x, fmt=".2f") -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "NaN" if x is not None else "never"
+    return format(x, fmt)
+
+
+def _step_table(rows, title: str) -> list[str]:
+    from mjswarm.steps import _label
+
+    lines = [
+        f"**{title}**",
+        "",
+        "| controller | settling paper | ours | diff | overshoot paper [%] | ours | diff "
+        "| rise paper | ours | diff |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        p = r["paper"]
+        cells = []
+        for key in ("settling_time", "overshoot", "rise_time"):
+            ours, paper = r[key], p[key]
+            d = None if ours is None or paper is None else ours - paper
+            cells += [_nan(paper), _nan(ours), "" if d is None else f"{d:+.2f}"]
+        lines.append(f"| {_label(r)} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def _nan(x) -> str:
+    return "NaN" if x is None else f"{x:.2f}"
+
+
+def format_report(tables, results, opts: PaperOptions, figure_paths, wall: float) -> str:
+    """The Markdown report."""
+    from mjswarm.steps import NOTES
+
+    v = tables["versions"]
+    paper = results["elkilany2020_pid"].scenario
+    lines = [
+        "# mjswarm: Yazici & Temeltas, regenerated",
+        "",
+        f"mjswarm {v['mjswarm']}, MuJoCo {v['mujoco']}, NumPy {v['numpy']}, "
+        f"Python {v['python']}. Wall time {wall:.0f} s.",
+        "",
+        "Regenerate with:",
+        "",
+        "```bash",
+        _command(opts),
+        "```",
+        "",
+        "Each cell: the paper's value | mjswarm's | mjswarm − paper.",
+        "",
+        "## Table I — PID step responses (1 m/s step)",
+        "",
+    ]
+    t1 = tables["table_i"]
+    lines += _step_table([r for r in t1 if r["friction"] == 0.01], "Stated plant, c = 0.01")
+    lines += _step_table(
+        [r for r in t1 if r["friction"] == 1.0], "c = 1 (k = |v|): the plant that matches"
+    )
+    lines += ["## Table II — SMC step responses (c = 0.01, γ = 2, k_sw = 2)", ""]
+    lines += _step_table(tables["table_ii"], "Sliding surface S1/S2, switching function, Ω")
+    lines += ["```text", NOTES, "```", ""]
+    lines += [
+        "## Table III — swarm performance, Elkilany 2020 field (second key study)",
+        "",
+        "| parameter | PID paper | PID ours | diff | SMC paper | SMC ours | diff |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in tables["table_iii"]:
+        cells = []
+        for ctrl in ("pid", "smc"):
+            c = row[ctrl]
+            d = c["difference"]
+            cells += [_f(c["paper"]), _f(c["mjswarm"], ".3f"), "" if d is None else f"{d:+.3f}"]
+        lines.append(f"| {row['name']} | " + " | ".join(cells) + " |")
+    fig4 = tables["fig4_merheb2018"]
+    lines += [
+        "",
+        "## Fig. 4 — Merheb 2018 field (first key study), PID",
+        "",
+        "| final distance | paper | ours | diff |",
+        "|---|---|---|---|",
+        f"| robots-target [m] | 1.44 | {fig4['final_robot_target']['mjswarm']:.3f} | "
+        f"{fig4['final_robot_target']['difference']:+.3f} |",
+        f"| between robots [m] | 2.49 | {fig4['final_robot_robot']['mjswarm']:.3f} | "
+        f"{fig4['final_robot_robot']['difference']:+.3f} |",
+        "",
+        "As the paper concludes, the first key study misses the desired 5 m / 2.88 m "
+        "formation; the second reaches 4.69 m / 2.71 m.",
+        "",
+        "## Notes where mjswarm and the paper differ",
+        "",
+        *REPORT_NOTES,
+        "",
+        "## Every run",
+        "",
+    ]
+    for name, r in results.items():
+        lines += [f"### {name}", "", "```text", format_summary(r.summary()), "```", ""]
+    lines += [
+        "## Scenario and parameters (the paper scenario; Fig. 1's coordinates reconstructed)",
+        "",
+        "```json",
+        json.dumps(scenario_to_dict(paper), indent=1, default=str),
+        "```",
+        "",
+        "## Files",
+        "",
+    ]
+    out = Path(opts.out)
+    files = [Path(p).name for p in figure_paths] + ["tables.json"]
+    if opts.rerun:
+        files.append("paper.rrd  (open with `mjswarm view paper.rrd`)")
+    if opts.video:
+        files.append("comparison.mp4")
+    lines += [f"* `{f}`" for f in files]
+    lines += ["", f"All in `{out}`."]
+    return "\n".join(lines) + "\n"
+
+
+REPORT_NOTES = [
+    "* **Fig. 1 is missing** from the text: the initial positions, target and obstacle are a "
+    "reconstruction that reproduces the PID timeline of Table III (docs/paper-notes.md).",
+    "* **Table III's 2.72 m** disagrees with the paper's own 4.69 m (an equilateral triangle of "
+    "side 4.69 m is 4.69/√3 = 2.708 m from its centre); the field's equilibrium is 4.688 m / "
+    "2.707 m, which is what mjswarm reports.",
+    "* **Table I** cannot come from the stated plant (c = 0.01); it matches c = 1, except the "
+    "PID (8, 5, 0) settling time, which also depends on the horizon (about 1.32 s with a 4.5 s "
+    "record instead of 1.70 s).",
+    "* **Eq. (20)** prints |S| − Ω (singular at |S| = Ω, and not saturating as Fig. 3 shows): "
+    "|S| + Ω is used. **Eq. (21)** is stable only with the error taken as v − v_ref inside the "
+    "sliding-mode law. **Table II's last row** prints Ω = 2; its numbers fit Ω = 5.",
+    "* **Unknown gains of the first key study** (α, c of the obstacle term): α = 100, "
+    "c_obstacle = 8 (mjswarm/fields.py); with β = 1, b = 1, c = 37.66 the final formation is "
+    "the paper's 2.49 m / 1.44 m.",
+    "* **SMC timeline**: the SMC phases match Table III to within ~0.5 s, not as closely as "
+    "PID's (~0.07 s): the SMC's feed-forward dv_ref/dt is the field's analytic derivative "
+    "along the robots' velocities; the paper does not say how it computed it.",
+]
+
+
+def _command(opts: PaperOptions) -> str:
+    parts = ["mjswarm paper", f"--out {opts.out}"]
+    if opts.duration is not None:
+        parts.append(f"--duration {opts.duration:g}")
+    if opts.timestep is not None:
+        parts.append(f"--timestep {opts.timestep:g}")
+    if opts.step_duration != 15.0:
+        parts.append(f"--step-duration {opts.step_duration:g}")
+    if not opts.video:
+        parts.append("--no-video")
+    elif (opts.video_width, opts.video_height, opts.fps) != (1280, 720, 30):
+        parts.append(f"--video-size {opts.video_width}x{opts.video_height} --fps {opts.fps}")
+    if not opts.rerun:
+        parts.append("--no-rerun")
+    return " ".join(parts)
