@@ -218,8 +218,8 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
         stages.begin(f"comparison.mp4 ({opts.video_width}x{opts.video_height}, {opts.fps} fps)")
         from mjswarm.video import render_comparison
 
-        grid = [(name.replace("_", " + "), results[name]) for name in
-                ("elkilany2020_pid", "elkilany2020_smc", "merheb2018_pid", "merheb2018_smc")]  # fmt: skip
+        names = [f"{field}_{ctrl}" for field in FIELDS for ctrl in CONTROLLERS]
+        grid = [(name.replace("_", " + "), results[name]) for name in names]
         with Progress("      video", enabled=not opts.quiet) as progress:
             render_comparison(
                 grid, str(out / "comparison.mp4"), width=opts.video_width,

@@ -336,7 +336,9 @@ def load_sweep(name_or_path: str | Path) -> Sweep:
     return sweep_from_dict(data, name=path.stem, path=path)
 
 
-def sweep_from_dict(data: dict[str, Any], *, name: str = "sweep", path: Path | None = None) -> Sweep:
+def sweep_from_dict(
+    data: dict[str, Any], *, name: str = "sweep", path: Path | None = None
+) -> Sweep:
     """Build a :class:`Sweep` from a TOML dict, strictly (relative ``base`` paths are resolved
     against ``path``'s folder, else the working directory)."""
     where = f"sweep {name}"
@@ -614,7 +616,7 @@ def check_runs(sweep: Sweep, runs: Iterable[Run]) -> dict[str, str]:
     for run in runs:
         try:
             scenario_from_dict(scenario_data(sweep.base_data, run.overrides))
-        except (ConfigError, ValueError, TypeError) as e:
+        except Exception as e:  # whatever the worker would record as the failure
             bad[run.id] = _one_line(f"{type(e).__name__}: {e}")
     return bad
 
@@ -925,7 +927,11 @@ def read_rows(db_path: str | Path, ids: Iterable[str] | None = None) -> list[dic
     path = Path(db_path)
     if not path.is_file():
         raise ConfigError(f"no sweep database at {str(path)!r}: run the sweep first")
-    conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=30.0)
+    uri = path.resolve().as_uri()
+    try:  # read-write (it writes nothing) so that closing it tidies the WAL files away
+        conn = sqlite3.connect(f"{uri}?mode=rw", uri=True, timeout=30.0)
+    except sqlite3.OperationalError:  # a read-only copy
+        conn = sqlite3.connect(f"{uri}?mode=ro", uri=True, timeout=30.0)
     try:
         conn.row_factory = sqlite3.Row
         rows = [dict(r) for r in conn.execute("SELECT * FROM runs ORDER BY idx, id")]
@@ -1009,7 +1015,8 @@ def run_sweep(
         stats = SweepStats(total=len(runs), skipped=len(runs) - len(todo))
         if not todo:
             return stats
-        prior_failed = sum(1 for r in runs if status.get(r.id) == "failed" and r not in todo)
+        todo_ids = {r.id for r in todo}
+        prior_failed = sum(1 for r in runs if status.get(r.id) == "failed" and r.id not in todo_ids)
         t0 = [time.perf_counter()]
         label = f"sweep {sweep.name} ({len(todo)} of {len(runs)} runs to do)"
         with Progress(label, enabled=progress) as show:
@@ -1170,6 +1177,7 @@ def _run_local(
             for i, w in enumerate(pool):
                 if w.task is None:
                     continue
+                alive = w.proc.is_alive()  # before draining: a dead worker's last words count
                 died = False
                 try:
                     while w.conn.poll():
@@ -1180,7 +1188,7 @@ def _run_local(
                             break
                 except (EOFError, OSError):
                     died = True
-                if w.task is not None and (died or not w.proc.is_alive()):
+                if w.task is not None and (died or not alive):
                     run, w.task = w.task, None
                     why = w.describe_death()
                     if attempts[run.id] <= retries:
@@ -1196,12 +1204,24 @@ def _run_local(
                     w.stop()
                     pool[i] = _LocalWorker(ctx)
     finally:
-        old = signal.signal(signal.SIGINT, signal.SIG_IGN)  # no second interrupt mid-cleanup
-        try:
+        with _signals_ignored():  # no second interrupt in the middle of the clean-up
             for w in pool:
                 w.stop()
-        finally:
-            signal.signal(signal.SIGINT, old)
+
+
+@contextlib.contextmanager
+def _signals_ignored() -> Iterator[None]:
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def _run_dask(
@@ -1400,8 +1420,11 @@ def write_plots(
     FigureCanvasAgg(fig)
     axes = fig.subplots(2, 4).ravel()
     for ax, m in zip(axes, metrics, strict=True):
-        data = [values(label, m) for label in labels]
-        ax.boxplot([d if d else [math.nan] for d in data])
+        data = [(i, values(label, m)) for i, label in enumerate(labels, 1)]
+        data = [(i, d) for i, d in data if d]
+        if data:
+            ax.boxplot([d for _, d in data], positions=[i for i, _ in data])
+        ax.set_xlim(0.5, len(labels) + 0.5)
         ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20, fontsize=7)
         unit = "[s]" if m in PHASES else "[m]"
         ax.set_title(f"{m} {unit}", fontsize=9)
@@ -1478,7 +1501,9 @@ def format_dry_run(sweep: Sweep, db_path: Path, *, sample: int = 5, check: bool 
     for i in picks:
         r = runs[i]
         params = " ".join(f"{k}={_short(v)}" for k, v in r.params.items())
-        lines.append(f"  #{r.index:<5} {r.id}  draw {r.draw} rep {r.repeat} seed {r.seed}  {params}")
+        lines.append(
+            f"  #{r.index:<5} {r.id}  draw {r.draw} rep {r.repeat} seed {r.seed}  {params}"
+        )
     if check:
         bad = check_runs(sweep, runs)
         lines.append(f"valid: {len(runs) - len(bad)} of {len(runs)} runs")
@@ -1499,7 +1524,9 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", help="sweep .toml file or bundled sweep name (paper_random)")
     p.add_argument("--dry-run", action="store_true", help="print the runs, run nothing")
     p.add_argument("--sample", type=int, default=5, metavar="N", help="runs shown by --dry-run")
-    p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: cores)")
+    p.add_argument(
+        "--workers", type=int, metavar="N", help="local worker processes (default: cores)"
+    )
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on a Dask cluster instead")
     p.add_argument("--db", metavar="PATH", help="results database (default FILE.sqlite)")
     p.add_argument("--retry-failed", action="store_true", help="run failed runs again")
@@ -1531,9 +1558,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(format_dry_run(sweep, db_path, sample=args.sample))
         return 0
     if args.report or args.export:
-        ids = [r.id for r in sweep.runs()]
+        ids = {r.id for r in sweep.runs()}
         all_rows = read_rows(db_path)
-        rows = [r for r in all_rows if r["id"] in set(ids)]
+        rows = [r for r in all_rows if r["id"] in ids]
         if args.report:
             by = [k.strip() for k in args.by.split(",") if k.strip()] if args.by else None
             by = list(sweep.categorical) if by is None else by
@@ -1542,18 +1569,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                     allowed = ", ".join([*sweep.swept, "field_kind", "controller_kind"])
                     raise ValueError(f"--by {k!r} is not a swept key or a column; try {allowed}")
             groups = summarize(rows, by)
-            title = (
-                f"sweep {sweep.name}: {len(rows)} of {len(ids)} runs in {db_path}"
-                + (f" ({len(all_rows) - len(rows)} other rows ignored)" if len(all_rows) > len(rows)
-                   else "")
-            )
+            title = f"sweep {sweep.name}: {len(rows)} of {len(ids)} runs in {db_path}"
+            if len(all_rows) > len(rows):
+                title += f" ({len(all_rows) - len(rows)} rows of other runs ignored)"
+            out_dir = Path(args.out) if args.out else db_path.parent
+            for p in write_plots(rows, by, out_dir, db_path.stem):
+                print(f"wrote {p}", file=sys.stderr)
             if args.json:
                 print(json.dumps({"title": title, "groups": groups}, indent=1))
             else:
                 print(format_report(groups, title=title))
-            out_dir = Path(args.out) if args.out else db_path.parent
-            for p in write_plots(rows, by, out_dir, db_path.stem):
-                print(f"wrote {p}", file=sys.stderr)
         if args.export:
             print(f"wrote {export_rows(rows, args.export)}", file=sys.stderr)
         return 0

@@ -326,6 +326,10 @@ class _Scene:
         return g
 
     def segment(self, a, b, width: float, rgba, z: float) -> None:
+        """A line from ``a`` to ``b`` (floor points [m]) at height ``z``, ``width`` pixels wide.
+
+        Lines, not capsules: on llvmpipe a few hundred transparent capsules (meshes, drawn
+        twice for transparency) cost 4x the frame time of the same lines."""
         import numpy as np
 
         if (a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 < 1e-12:
@@ -334,14 +338,9 @@ class _Scene:
         if g is None:
             return
         mj = self.mujoco
-        mj.mjv_initGeom(
-            g, mj.mjtGeom.mjGEOM_CAPSULE, self.zero, self.zero, self.eye,
-            np.asarray(rgba, np.float32),
-        )  # fmt: skip
-        mj.mjv_connector(
-            g, mj.mjtGeom.mjGEOM_CAPSULE, width / 2, np.array([a[0], a[1], z]),
-            np.array([b[0], b[1], z]),
-        )  # fmt: skip
+        line = mj.mjtGeom.mjGEOM_LINE
+        mj.mjv_initGeom(g, line, self.zero, self.zero, self.eye, np.asarray(rgba, np.float32))
+        mj.mjv_connector(g, line, width, np.array([a[0], a[1], z]), np.array([b[0], b[1], z]))
 
     def disc(self, xy, radius: float, rgba, z: float) -> None:
         import numpy as np
@@ -547,18 +546,17 @@ class _RunFrames:
         import numpy as np
 
         t = self.times[k]
-        line = 2.0 * mpp  # [m] 2 px wide outlines
         for poly in self.formation:
             for a, b in zip(poly[:-1], poly[1:], strict=True):
-                scn.segment(a, b, line, (0.1, 0.55, 0.2, 0.8), 0.006)
+                scn.segment(a, b, 2.0, (0.1, 0.55, 0.2, 0.8), 0.006)
         for poly in self.regions:
             for a, b in zip(poly[:-1], poly[1:], strict=True):
-                scn.segment(a, b, line, (0.85, 0.3, 0.2, 0.6), 0.005)
+                scn.segment(a, b, 2.0, (0.85, 0.3, 0.2, 0.6), 0.005)
         ages = np.linspace(0.0, TRAIL_SECONDS, TRAIL_SEGMENTS + 1)
         trail_t = t - ages
         keep = trail_t >= self.traj_t[0] - 1e-9
         trail = sample_positions(self.traj_t, self.traj_pos, trail_t[keep])  # (K, N, 2)
-        width = max(3.0 * mpp, 0.6 * self.scenario.plant.radius)
+        width = max(2.0, round(self.height / 160))  # [px]
         for i, rgba in enumerate(self.colors):
             for j in range(len(trail) - 1):
                 alpha = TRAIL_ALPHA * (1.0 - (j + 0.5) / TRAIL_SEGMENTS)
