@@ -120,24 +120,92 @@ def _load(args: argparse.Namespace):
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    import contextlib
+
     from mjswarm.progress import Progress
     from mjswarm.run import format_summary, run_scenario
+    from mjswarm.scenarios import with_changes
+    from mjswarm.simulation import SimulationError
 
-    scenario = _load(args)
-    label = f"run {scenario.name} {scenario.field.kind}/{scenario.controller.kind}"
-    with Progress(label, enabled=not args.quiet) as progress:
-        result = run_scenario(scenario, progress=progress)
-    summary = result.summary()
-    if args.out:
-        from mjswarm.report import write_run_outputs
+    base = _load(args)
+    runs = [(base.controller.kind if not args.compare else None, base)]
+    if args.compare:
+        runs = [(label, with_changes(base, overrides)) for label, overrides in _compare(args)]
+    recording = contextlib.nullcontext()
+    if args.rrd or args.viewer or args.connect:
+        from mjswarm.recording import Recording
 
-        for path in write_run_outputs(result, args.out):
-            print(f"wrote {path}", file=sys.stderr)
+        recording = Recording(rrd=args.rrd, connect=args.connect, viewer=args.viewer)
+    results = []
+    with recording as rec:
+        for label, scenario in runs:
+            name = label or f"{scenario.field.kind}_{scenario.controller.kind}"
+            logger = rec.run_logger(name, scenario) if rec is not None else None
+            text = f"run {scenario.name} {scenario.field.kind}/{scenario.controller.kind}"
+            try:
+                with Progress(text, enabled=not args.quiet) as progress:
+                    result = run_scenario(
+                        scenario, chunk_observers=[logger] if logger else [], progress=progress
+                    )
+            except SimulationError as e:
+                if logger is not None:
+                    logger.fail(e)
+                if args.out and e.partial is not None:
+                    from mjswarm.report import write_trajectory
+
+                    path = write_trajectory(e.partial, f"{args.out}/{name}_partial.npz")
+                    print(f"wrote {path} (samples up to the failure)", file=sys.stderr)
+                raise
+            if logger is not None:
+                logger.finish(result)
+            results.append((name, result))
+    for name, result in results:
+        if args.out:
+            from mjswarm.report import write_run_outputs
+
+            stem = name if len(results) > 1 else None
+            for path in write_run_outputs(result, args.out, stem=stem):
+                print(f"wrote {path}", file=sys.stderr)
+    if args.video:
+        from mjswarm.progress import Progress as VideoProgress
+        from mjswarm.video import render_comparison, render_video
+
+        with VideoProgress(f"video {args.video}", enabled=not args.quiet) as progress:
+            if len(results) == 1:
+                render_video(results[0][1], args.video, progress=progress)
+            else:
+                render_comparison(results, args.video, progress=progress)
+        print(f"wrote {args.video}", file=sys.stderr)
+    summaries = [r.summary() for _, r in results]
     if args.json:
-        print(json.dumps(summary, indent=1, allow_nan=False))
+        print(json.dumps(summaries[0] if len(summaries) == 1 else summaries, indent=1))
     else:
-        print(format_summary(summary))
+        print("\n\n".join(format_summary(s) for s in summaries))
     return 0
+
+
+def _compare(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
+    """``--compare pid,smc`` or ``--compare elkilany2020/pid,merheb2018/smc``."""
+    fields, controllers = ("elkilany2020", "merheb2018"), ("pid", "smc")
+    out = []
+    for item in args.compare.split(","):
+        item = item.strip()
+        parts = item.split("/")
+        overrides = []
+        for part in parts:
+            if part in fields:
+                overrides.append(f"field.kind={part}")
+            elif part in controllers:
+                overrides.append(f"controller.kind={part}")
+            else:
+                raise ValueError(
+                    f"--compare item {item!r}: each part must be a field "
+                    f"({', '.join(fields)}) or a controller ({', '.join(controllers)})"
+                )
+        out.append((item.replace("/", "_"), overrides))
+    if len(out) < 2:
+        raise ValueError(f"--compare needs at least two runs, got {args.compare!r}")
+    return out
 
 
 def _add_scenario_args(p: argparse.ArgumentParser) -> None:
@@ -177,6 +245,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--out", metavar="DIR", help="write trajectory.npz and the Fig. 4/5 plots")
     p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.add_argument("--compare", metavar="A,B", help="several runs: pid,smc or FIELD/CTRL,...")
+    p.add_argument("--rrd", metavar="FILE", help="write a rerun recording (headless)")
+    p.add_argument("--viewer", action="store_true", help="stream to a local rerun viewer")
+    p.add_argument("--connect", metavar="URL", help="stream to a running rerun viewer (gRPC)")
+    p.add_argument("--video", metavar="FILE.mp4", help="render an mp4 (a grid with --compare)")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("steps", help="the step-response study: Tables I and II vs the paper")
@@ -197,6 +270,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-rerun", action="store_true", help="skip paper.rrd")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_cmd_paper)
+
+    from mjswarm import recording
+
+    recording.register_cli(sub)
     return parser
 
 

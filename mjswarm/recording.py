@@ -43,8 +43,9 @@ end of deployment is defined from the final distances, so the phase series is kn
 
 Decimation: samples ``k`` with ``k % every == 0`` and the last sample are logged; the default
 ``every`` is one sample per ``DEFAULT_INTERVAL`` = 10 ms of simulated time (10 samples at the
-paper's 1 ms), which keeps an 80 s paper run at a few MB (about 5 MB; every sample would be ~10x
-that). Events keep their exact times.
+paper's 1 ms), which keeps an 80 s paper run at about 4 MB (``every=1``, every sample: about
+40 MB). Events keep their exact times; the phase series also has the samples on either side of
+each change, so its steps are exact.
 
 rerun is imported only by the functions here that need it: ``import mjswarm.recording`` (and
 ``import mjswarm.run``) does not import it.
@@ -358,7 +359,10 @@ def _start_viewer() -> str:
         if _listening("127.0.0.1", VIEWER_PORT, 0.2):
             return url
         if proc.poll() is not None:
-            raise RuntimeError(f"the rerun viewer exited at start (code {proc.returncode})")
+            raise RuntimeError(
+                f"the rerun viewer exited at start (code {proc.returncode}); run "
+                f"`{' '.join(cmd)}` to see why"
+            )
         time.sleep(0.05)
     raise RuntimeError(
         f"the rerun viewer did not start listening on {url} within {VIEWER_START_TIMEOUT:g} s"
@@ -402,6 +406,7 @@ class RunLogger:
         self._iu, self._ju = np.triu_indices(n, 1)
         self._target = np.asarray(scenario.target.position, dtype=float)
         self._obstacles = np.asarray([o.position for o in scenario.obstacles], float).reshape(-1, 2)
+        self.index = index
         self.colors = _PALETTE[(index * n + np.arange(n)) % len(_PALETTE)]
         self._done = 0  # samples [0, _done) have been seen
         self._prev_pos: np.ndarray | None = None
@@ -512,7 +517,8 @@ class RunLogger:
             )
         if len(self._iu):
             pair_names = [f"{name} robot {i}-{j}" for i, j in zip(self._iu, self._ju, strict=True)]
-            pair_colors = _PALETTE[(len(_PALETTE) - 1 - np.arange(len(self._iu))) % len(_PALETTE)]
+            n_pairs = len(self._iu)
+            pair_colors = _PALETTE[(-1 - self.index * n_pairs - np.arange(n_pairs)) % len(_PALETTE)]
             lines(f"{d}/robot_robot", pair_names, pair_colors)
             lines(f"{d}/robot_robot/desired", [f"{name} d_des {d_des:g} m"], [_REFERENCE_COLOR])
         lines(self.path("phase"), [f"{name} phase (0 gathering .. 4 deployed)"], [self.colors[0]])

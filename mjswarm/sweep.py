@@ -1396,17 +1396,22 @@ def write_plots(
             if r["status"] == "ok" and r.get(metric) is not None
         ]
 
+    import numpy as np
+
     paths = []
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
+    everything = [v for label in labels for v in values(label, "gathering_end")]
+    bins = np.histogram_bin_edges(everything, bins=20) if everything else 20
     for label in labels:
         v = values(label, "gathering_end")
         never = sum(1 for r in groups[label] if r["status"] == "ok") - len(v)
+        text = f"{label} (n={len(v)}, never gathered {never})"
         if v:
-            ax.hist(v, bins=20, histtype="step", linewidth=1.5, label=f"{label} (n={len(v)})")
-        elif never:
-            ax.plot([], [], label=f"{label}: never gathered ({never})")
+            ax.hist(v, bins=bins, histtype="step", linewidth=1.5, label=text)
+        else:
+            ax.plot([], [], label=text)
     ax.set_xlabel("gathering time [s]")
     ax.set_ylabel("runs")
     ax.set_title("Distribution of the gathering time")
@@ -1424,6 +1429,8 @@ def write_plots(
         data = [(i, d) for i, d in data if d]
         if data:
             ax.boxplot([d for _, d in data], positions=[i for i, _ in data])
+        else:
+            ax.text(0.5, 0.5, "no completed run has it", ha="center", transform=ax.transAxes)
         ax.set_xlim(0.5, len(labels) + 0.5)
         ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20, fontsize=7)
         unit = "[s]" if m in PHASES else "[m]"

@@ -353,6 +353,7 @@ class _Scene:
             g, mj.mjtGeom.mjGEOM_CYLINDER, np.array([radius, 0.001, 0.0]),
             np.array([xy[0], xy[1], z]), self.eye, np.asarray(rgba, np.float32),
         )  # fmt: skip
+        g.specular = 0.0  # flat colour: a disc shows robot_color, not a highlight
 
 
 def _load_font(size: int):
@@ -424,6 +425,27 @@ def _open_renderer(model, width: int, height: int):
         raise _GLUnavailable(f"MUJOCO_GL={_gl_backend()}: {message}") from e
 
 
+def _normalise_lighting(model) -> None:
+    """Scale the replay model's lights so that an up-facing surface is lit by at most 1.
+
+    The arena's headlight (ambient 0.5, diffuse 0.4) and sun (diffuse 0.7) sum to 1.6, which
+    saturates the robots' colours towards cyan, pink and yellow; scaled down, a robot's disc
+    shows :func:`mjswarm.model.robot_color`. (The textured floor looks the same either way.)"""
+    import numpy as np
+
+    hl = model.vis.headlight
+    gain = float(np.max(hl.ambient + hl.diffuse)) if hl.active else 0.0
+    for j in range(model.nlight):
+        if model.light_active[j]:
+            down = max(0.0, -float(model.light_dir[j, 2]))  # sun-like lights face the floor
+            gain += float(np.max(model.light_ambient[j] + model.light_diffuse[j] * down))
+    if gain > 1.0:
+        hl.ambient[:] = hl.ambient / gain
+        hl.diffuse[:] = hl.diffuse / gain
+        model.light_ambient[:] /= gain
+        model.light_diffuse[:] /= gain
+
+
 class _RunFrames:
     """Renders the frames of one run at a fixed tile size."""
 
@@ -477,6 +499,7 @@ class _RunFrames:
         model.vis.global_.offheight = max(height, 1)
         model.vis.global_.fovy = self.views.fovy
         model.vis.quality.offsamples = 4 if antialias else 0
+        _normalise_lighting(model)
         self.model = model
         self.data = mujoco.MjData(model)
         self.renderer = _open_renderer(model, width, height)
@@ -561,7 +584,7 @@ class _RunFrames:
             for j in range(len(trail) - 1):
                 alpha = TRAIL_ALPHA * (1.0 - (j + 0.5) / TRAIL_SEGMENTS)
                 scn.segment(trail[j, i], trail[j + 1, i], width, (*rgba[:3], alpha), 0.01)
-        radius = max(6.0 * mpp, 1.5 * self.scenario.plant.radius)  # >= 6 px
+        radius = max(max(4.0, self.height / 80) * mpp, 1.5 * self.scenario.plant.radius)
         for i, rgba in enumerate(self.colors):
             scn.disc(self.pos[k, i], radius, rgba, 0.012)
 

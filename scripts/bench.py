@@ -2,8 +2,11 @@
 
     .venv/bin/python scripts/bench.py [--quick] [--only step,...]
 
-step: µs per physics step of the closed loop (callbacks installed: friction, field, controller,
-      drive limits) against a bare ``mj_step`` loop of the same compiled model, N = 3, 30, 300.
+step:  µs per physics step of the closed loop (callbacks installed: friction, field, controller,
+       drive limits) against a bare ``mj_step`` loop of the same compiled model, N = 3, 30, 300.
+rerun: recording overhead, run with rerun recording / run without (paper scenario).
+video: rendered frames per second at 640x480 and 1280x720 (EGL, software).
+sweep: sweep throughput in runs/s with 1 and 2 worker processes, and the ratio.
 """
 
 from __future__ import annotations
@@ -46,7 +49,36 @@ def bench_step(quick: bool) -> None:
         print(f"{n:5d} {bare:18.2f} {best:17.2f} {best / bare:7.1f}")
 
 
-BENCHES = {"step": bench_step}
+def bench_rerun(quick: bool) -> None:
+    from mjswarm.recording import bench_overhead
+    from mjswarm.scenarios import load_scenario
+
+    duration = 5.0 if quick else 20.0
+    scenario = with_changes(load_scenario("paper"), [f"duration={duration}"])
+    ratio = bench_overhead(scenario, repeat=1 if quick else 3)
+    print(f"rerun recording overhead, paper scenario {duration:g} s: {ratio:.3f} x (aim <= 1.2)")
+
+
+def bench_video(quick: bool) -> None:
+    from mjswarm.video import bench_fps
+
+    frames = 20 if quick else 60
+    for width, height in ((640, 480), (1280, 720)):
+        fps = bench_fps(width, height, frames)
+        print(f"rendered frames per second at {width}x{height}: {fps:.1f}")
+
+
+def bench_sweep(quick: bool) -> None:
+    from mjswarm.sweep import bench_throughput
+
+    n = 4 if quick else 8
+    one = bench_throughput(1, n)
+    two = bench_throughput(2, n)
+    print(f"sweep throughput, {n} short runs: 1 worker {one:.2f} runs/s, 2 workers {two:.2f} "
+          f"runs/s, ratio {two / one:.2f}")  # fmt: skip
+
+
+BENCHES = {"step": bench_step, "rerun": bench_rerun, "video": bench_video, "sweep": bench_sweep}
 
 
 def main() -> None:

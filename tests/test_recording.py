@@ -1,0 +1,462 @@
+"""Rerun recordings, checked by reading the .rrd back (rerun.chunk.RrdReader, pyarrow only)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections import defaultdict
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from mjswarm import recording
+from mjswarm.config import scenario_to_dict
+from mjswarm.phases import phase_at, phases_from_trajectory
+from mjswarm.recording import Recording
+from mjswarm.run import RunResult, run_scenario
+from mjswarm.scenarios import layout, load_scenario, with_changes
+from mjswarm.simulation import Trajectory
+
+NS = 1_000_000_000
+
+
+# --- reading an .rrd back ---------------------------------------------------------------------
+
+
+def read_rrd(path, store=None) -> dict[str, list]:
+    """Chunks of the recording (or of a blueprint store) by entity path, as (is_static, batch)."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list] = defaultdict(list)
+    for chunk in RrdReader(path).stream(store=store):
+        out[chunk.entity_path].append((chunk.is_static, chunk.to_record_batch()))
+    return out
+
+
+def blueprints(path) -> list[dict[str, list]]:
+    """Every blueprint stored in the file (one is sent per added run), read like read_rrd."""
+    from rerun.chunk import RrdReader
+
+    return [read_rrd(path, store) for store in RrdReader(path).blueprints()]
+
+
+def view_queries(bp) -> set[str]:
+    out = set()
+    for items in bp.values():
+        for _, batch in items:
+            if "ViewContents:query" in batch.schema.names:
+                for row in batch.column("ViewContents:query").to_pylist():
+                    out.update(row)
+    return out
+
+
+def temporal(chunks, entity: str, component: str) -> tuple[np.ndarray, np.ndarray, list]:
+    """(sim_time [ns], step, values per row) of a temporal component, sorted by step."""
+    times, steps, values = [], [], []
+    for static, batch in chunks[entity]:
+        if static or component not in batch.schema.names:
+            continue
+        times.append(batch.column("sim_time").cast(pa.int64()).to_numpy())
+        steps.append(batch.column("step").to_numpy())
+        values.extend(batch.column(component).to_pylist())
+    t, k = np.concatenate(times), np.concatenate(steps)
+    order = np.argsort(k, kind="stable")
+    return t[order], k[order], [values[i] for i in order]
+
+
+def static_value(chunks, entity: str, component: str):
+    for static, batch in chunks[entity]:
+        if static and component in batch.schema.names:
+            return batch.column(component).to_pylist()[-1]
+    raise KeyError(f"{entity}:{component} not logged statically")
+
+
+def expected_steps(n_samples: int, every: int) -> np.ndarray:
+    ks = np.arange(0, n_samples, every)
+    return ks if ks[-1] == n_samples - 1 else np.append(ks, n_samples - 1)
+
+
+def events(chunks, entity: str) -> list[tuple[int, str, str]]:
+    out = []
+    for _, batch in chunks[entity]:
+        t = batch.column("sim_time").cast(pa.int64()).to_pylist()
+        text = [x[0] for x in batch.column("TextLog:text").to_pylist()]
+        level = [x[0] for x in batch.column("TextLog:level").to_pylist()]
+        out.extend(zip(t, text, level, strict=True))
+    return sorted(out)
+
+
+# --- fixtures ----------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def paper12(tmp_path_factory):
+    """A 12 s paper run (3 chunks of the simulation's 5000 samples: gathering and the start of
+    obstacle avoidance) recorded while it runs."""
+    scenario = with_changes(load_scenario("paper"), ["duration=12.0"])
+    path = tmp_path_factory.mktemp("rec") / "paper.rrd"
+    with Recording(rrd=str(path)) as rec:
+        logger = rec.run_logger("pid", scenario)
+        result = run_scenario(scenario, chunk_observers=[logger])
+        logger.finish(result)
+    return result, path, read_rrd(path)
+
+
+def test_import_does_not_import_rerun():
+    code = "import sys, mjswarm.run, mjswarm.recording; print('rerun' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_positions_and_timelines_equal_the_trajectory(paper12):
+    result, _, chunks = paper12
+    traj = result.trajectory
+    ks = expected_steps(len(traj.t), 10)  # 10 ms at dt = 1 ms
+    t, k, rows = temporal(chunks, "/runs/pid/arena/robots", "Points2D:positions")
+    np.testing.assert_array_equal(k, ks)
+    np.testing.assert_array_equal(t, np.rint(traj.t[ks] * NS).astype(np.int64))
+    logged = np.asarray(rows, dtype=np.float32)  # (K, N, 2), float32 in the file
+    np.testing.assert_array_equal(logged, traj.pos[ks].astype(np.float32))
+    # Velocity and force arrows start at the robots and are the scaled vectors.
+    _, _, vec = temporal(chunks, "/runs/pid/arena/v_ref", "Arrows2D:vectors")
+    scaled = (traj.v_ref[ks] * recording.VELOCITY_ARROW_TIME).astype(np.float32)
+    np.testing.assert_array_equal(np.asarray(vec, np.float32), scaled)
+    _, _, vec = temporal(chunks, "/runs/pid/arena/force", "Arrows2D:vectors")
+    scaled = (traj.u[ks] * recording.FORCE_ARROW_SCALE).astype(np.float32)
+    np.testing.assert_array_equal(np.asarray(vec, np.float32), scaled)
+    # The path is the chain of segments between consecutive logged samples.
+    _, _, strips = temporal(chunks, "/runs/pid/arena/paths", "LineStrips2D:strips")
+    strips = np.asarray(strips, dtype=np.float32)  # (K, N, 2 points, 2)
+    np.testing.assert_array_equal(strips[1:, :, 0], strips[:-1, :, 1])
+    np.testing.assert_array_equal(strips[:, :, 1], traj.pos[ks].astype(np.float32))
+    assert static_value(chunks, "/runs/pid/arena/robots", "Points2D:labels") == [
+        "pid robot 0",
+        "pid robot 1",
+        "pid robot 2",
+    ]
+
+
+def test_streamed_chunk_by_chunk(paper12):
+    _, _, chunks = paper12
+    batches = [b for s, b in chunks["/runs/pid/arena/robots"] if not s]
+    assert len(batches) == 3  # 12 001 samples in chunks of 5000: 0-4999, 5000-9999, 10000-12000
+
+
+def test_distances_equal_the_trajectory(paper12):
+    result, _, chunks = paper12
+    traj, s = result.trajectory, result.scenario
+    ks = expected_steps(len(traj.t), 10)
+    pos = traj.pos[ks]
+    target = np.asarray(s.target.position)
+    obstacle = np.asarray(s.obstacles[0].position)
+    want = {
+        "robot_target": np.hypot(*np.moveaxis(pos - target, -1, 0)),
+        "robot_obstacle": np.hypot(*np.moveaxis(pos - obstacle, -1, 0)),
+        "robot_robot": np.stack(
+            [np.hypot(*(pos[:, i] - pos[:, j]).T) for i, j in ((0, 1), (0, 2), (1, 2))], axis=1
+        ),
+    }
+    for name, expected in want.items():
+        _, k, rows = temporal(chunks, f"/runs/pid/distance/{name}", "Scalars:scalars")
+        np.testing.assert_array_equal(k, ks)
+        np.testing.assert_allclose(np.asarray(rows), expected, rtol=1e-12, atol=0)
+    _, _, rows = temporal(chunks, "/runs/pid/speed", "Scalars:scalars")
+    np.testing.assert_allclose(rows, np.linalg.norm(traj.vel[ks], axis=-1), rtol=1e-12)
+    _, _, rows = temporal(chunks, "/runs/pid/force", "Scalars:scalars")
+    np.testing.assert_allclose(rows, np.linalg.norm(traj.u[ks], axis=-1), rtol=1e-12)
+    refs = {
+        "robot_target/deploy_distance": 2.88,
+        "robot_robot/desired": 5.0,
+        "robot_obstacle/repulsive_radius": 5.752,
+    }
+    for name, value in refs.items():
+        t, _, rows = temporal(chunks, f"/runs/pid/distance/{name}", "Scalars:scalars")
+        assert np.all(np.asarray(rows) == value)
+        assert t.min() == 0 and t.max() == round(traj.t[-1] * NS)  # a line over the whole run
+
+
+def test_phases_and_events_equal_the_run(paper12):
+    result, _, chunks = paper12
+    traj, phases = result.trajectory, result.phases
+    kinds = [e.kind for e in phases.events]
+    assert kinds == ["gathering_end", "obstacle_start"]  # this run's phase changes
+    logged = events(chunks, "/runs/pid/events")
+    assert [(t, text.split(":")[0], lvl) for t, text, lvl in logged] == [
+        (round(e.time * NS), e.kind, "INFO") for e in phases.events
+    ]
+    assert [text for _, text, _ in logged] == [f"{e.kind}: {e.detail}" for e in phases.events]
+    _, k, rows = temporal(chunks, "/runs/pid/phase", "Scalars:scalars")
+    labels = phase_at(phases, traj.t)
+    np.testing.assert_array_equal(np.ravel(rows), labels[k])
+    # Each change is logged at its exact sample, next to the sample before it.
+    for e in phases.events:
+        step = round(e.time / result.scenario.timestep)
+        assert {step - 1, step} <= set(k.tolist())
+    t, _, states = temporal(chunks, "/runs/pid/phase_name", "StateChange:state")
+    assert [x[0] for x in states] == ["gathering", "formation travel", "obstacle avoidance"]
+    np.testing.assert_array_equal(t[1:], [round(e.time * NS) for e in phases.events])
+
+
+def test_metadata_and_reference_geometry(paper12):
+    result, _, chunks = paper12
+    s = result.scenario
+    text = static_value(chunks, "/runs/pid/scenario", "TextDocument:text")[0]
+    assert "elkilany2020" in text and "pid" in text and "kp = 8.0" in text
+    data = json.loads(text.split("```json\n")[1].split("\n```")[0])
+    assert data == scenario_to_dict(s)
+    summary = static_value(chunks, "/runs/pid/summary", "TextDocument:text")[0]
+    assert json.loads(summary.split("```json\n")[1].split("\n```")[0]) == json.loads(
+        json.dumps(result.summary())
+    )
+    region = static_value(
+        chunks, "/runs/pid/arena/obstacles/repulsive_region", "Ellipses2D:half_sizes"
+    )
+    np.testing.assert_allclose(region, [[5.752, 5.752]], rtol=1e-6)
+    tri = np.asarray(static_value(chunks, "/runs/pid/arena/formation", "LineStrips2D:strips")[0])
+    sides = np.linalg.norm(np.diff(tri, axis=0), axis=1)
+    np.testing.assert_allclose(sides, 5.0, rtol=1e-6)  # the desired triangle, side d_des
+    np.testing.assert_allclose(tri[:3].mean(axis=0), s.target.position, atol=1e-5)
+    label = static_value(chunks, "/runs/pid/arena/formation", "LineStrips2D:labels")
+    assert label == ["desired formation: side d_des = 5 m"]
+
+
+def test_blueprint_is_stored(paper12):
+    _, path, _ = paper12
+    (bp,) = blueprints(path)
+    queries = view_queries(bp)
+    names, ranges = set(), {}
+    for entity, items in bp.items():
+        for _, batch in items:
+            cols = batch.schema.names
+            if "ViewBlueprint:display_name" in cols:
+                names.update(x[0] for x in batch.column("ViewBlueprint:display_name").to_pylist())
+            if "VisibleTimeRanges:ranges" in cols:
+                ranges[entity] = batch.column("VisibleTimeRanges:ranges").to_pylist()[-1]
+    assert {"arena (top-down, x-y [m])", "events", "phase", "speed |v| [m/s]"} <= names
+    assert {
+        "/runs/pid/arena/**",
+        "/runs/pid/distance/robot_target/**",
+        "/runs/pid/events",
+    } <= queries
+    # The path is drawn from the start up to the time cursor.
+    (entity, value), *_ = ranges.items()
+    assert "runs/pid/arena/paths" in entity
+    assert value == [{"timeline": "sim_time", "range": {"start": None, "end": 0}}]
+
+
+def test_two_runs_share_one_recording(tmp_path):
+    base = with_changes(load_scenario("paper"), ["duration=1.5"])
+    path = tmp_path / "compare.rrd"
+    results = {}
+    with Recording(rrd=path) as rec:
+        for kind in ("pid", "smc"):
+            scenario = with_changes(base, [f"controller.kind={kind}"])
+            logger = rec.run_logger(kind, scenario)
+            results[kind] = run_scenario(scenario, chunk_observers=[logger])
+            logger.finish(results[kind])
+    chunks = read_rrd(path)
+    assert {p.split("/")[2] for p in chunks if p.startswith("/runs/")} == {"pid", "smc"}
+    for kind, result in results.items():
+        traj = result.trajectory
+        ks = expected_steps(len(traj.t), 10)
+        t, k, rows = temporal(chunks, f"/runs/{kind}/arena/robots", "Points2D:positions")
+        np.testing.assert_array_equal(k, ks)  # the same timeline for both runs
+        np.testing.assert_array_equal(np.asarray(rows, np.float32), traj.pos[ks].astype(np.float32))
+    assert not np.array_equal(results["pid"].trajectory.u, results["smc"].trajectory.u)
+    # One blueprint per added run; the last one sent (the active one) shows both runs.
+    both = [
+        bp
+        for bp in blueprints(path)
+        if {"/runs/pid/arena/**", "/runs/smc/arena/**"} <= view_queries(bp)
+    ]
+    assert len(both) == 1
+
+
+def test_finish_alone_logs_a_finished_run_with_collisions(tmp_path):
+    """A run logged after the fact (no chunk observer), with collision events and every=7."""
+    scenario = with_changes(load_scenario("paper"), ["duration=0.1"])
+    t = np.arange(101) * 0.001
+    pos = np.array(scenario.robots.initial)[None] + np.zeros((101, 1, 1))
+    pos[:, 0, 0] += t
+    zeros = np.zeros_like(pos)
+    collisions = [(0.0305, "robot0/body", "robot1/body"), (0.05, "robot2/body", "obstacle0")]
+    traj = Trajectory(t=t, pos=pos, vel=zeros, v_ref=zeros, u=zeros, collisions=collisions)
+    phases = phases_from_trajectory(
+        t,
+        pos,
+        scenario.target.position,
+        [o.position for o in scenario.obstacles],
+        repulsion_radius=scenario.field.d_lim_obstacle,
+    )
+    path = tmp_path / "after.rrd"
+    with Recording(rrd=path) as rec:
+        rec.run_logger("late", scenario, every=7).finish(RunResult(scenario, traj, phases, 0.0))
+    chunks = read_rrd(path)
+    _, k, rows = temporal(chunks, "/runs/late/arena/robots", "Points2D:positions")
+    np.testing.assert_array_equal(k, [*range(0, 101, 7), 100])
+    assert events(chunks, "/runs/late/events") == [
+        (30_500_000, "collision: robot0/body - robot1/body", "WARN"),
+        (50_000_000, "collision: robot2/body - obstacle0", "WARN"),
+    ]
+
+
+def test_one_robot_without_obstacles(tmp_path):
+    scenario = with_changes(layout(1, 0, seed=3), ["duration=0.2"])
+    path = tmp_path / "one.rrd"
+    with Recording(rrd=path) as rec:
+        logger = rec.run_logger("solo", scenario)
+        logger.finish(run_scenario(scenario, chunk_observers=[logger]))
+    entities = set(read_rrd(path))
+    assert "/runs/solo/distance/robot_target" in entities
+    assert not {e for e in entities if "robot_robot" in e or "obstacle" in e}
+    (bp,) = blueprints(path)
+    assert not {q for q in view_queries(bp) if "robot_robot" in q or "obstacle" in q}
+
+
+# --- live: a gRPC proxy on loopback ------------------------------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait(predicate, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.05)
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # the server is stopped by a signal
+def test_connect_streams_to_a_grpc_server(tmp_path):
+    port, out = _free_port(), tmp_path / "received.rrd"
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    # `rerun --save` hosts a gRPC proxy (here on loopback only) and writes what it receives.
+    server = subprocess.Popen(
+        [
+            recording._rerun_executable(),
+            "--bind",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--save",
+            str(out),
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "RERUN_APP_ONLY": "true"},
+    )
+    try:
+        _wait(lambda: recording._listening("127.0.0.1", port, 0.1), 15, "the server")
+        scenario = with_changes(load_scenario("paper"), ["duration=1.0"])
+        with Recording(connect=url) as rec:
+            logger = rec.run_logger("live", scenario)
+            result = run_scenario(scenario, chunk_observers=[logger])
+            logger.finish(result)
+
+        def complete() -> bool:  # the summary is the last thing logged
+            try:
+                return "/runs/live/summary" in read_rrd(out)
+            except (OSError, ValueError):
+                return False
+
+        _wait(complete, 15, "the data to reach the server's file")
+    finally:
+        server.send_signal(signal.SIGINT)
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()
+    chunks = read_rrd(out)
+    traj = result.trajectory
+    ks = expected_steps(len(traj.t), 10)
+    _, k, rows = temporal(chunks, "/runs/live/arena/robots", "Points2D:positions")
+    np.testing.assert_array_equal(k, ks)
+    np.testing.assert_array_equal(np.asarray(rows, np.float32), traj.pos[ks].astype(np.float32))
+
+
+# --- errors ------------------------------------------------------------------------------------
+
+
+def test_recording_needs_a_sink():
+    with pytest.raises(ValueError, match="needs somewhere to go"):
+        Recording()
+
+
+def test_rrd_in_a_missing_directory_names_the_path(tmp_path):
+    bad = tmp_path / "nope" / "out.rrd"
+    with pytest.raises(
+        ValueError, match=re.escape(f"directory '{tmp_path / 'nope'}' does not exist")
+    ):
+        Recording(rrd=bad)
+    with pytest.raises(ValueError, match="is a directory"):
+        Recording(rrd=tmp_path)
+
+
+@pytest.mark.parametrize("url", ["http://127.0.0.1:9876/proxy", "rerun+http://127.0.0.1:9876"])
+def test_bad_url(url):
+    with pytest.raises(ValueError, match="bad rerun URL"):
+        Recording(connect=url)
+
+
+def test_connect_to_nothing_fails_at_once():
+    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
+    start = time.monotonic()
+    with pytest.raises(RuntimeError, match=re.escape(f"nothing is listening at {url}:")):
+        Recording(connect=url)
+    assert time.monotonic() - start < 5
+
+
+def test_viewer_without_a_display_fails_at_once(monkeypatch):
+    if sys.platform == "darwin" or sys.platform.startswith("win"):
+        pytest.skip("displays are not environment variables here")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    start = time.monotonic()
+    with pytest.raises(RuntimeError, match="no display") as info:
+        Recording(viewer=True)
+    assert "\n" not in str(info.value)
+    assert time.monotonic() - start < 1
+
+
+def test_bad_run_names(tmp_path):
+    scenario = with_changes(load_scenario("paper"), ["duration=0.1"])
+    with Recording(rrd=tmp_path / "x.rrd") as rec:
+        rec.run_logger("a", scenario)
+        with pytest.raises(ValueError, match="already used"):
+            rec.run_logger("a", scenario)
+        with pytest.raises(ValueError, match="bad run name"):
+            rec.run_logger("a/b", scenario)
+        with pytest.raises(ValueError, match="every must be"):
+            rec.run_logger("c", scenario, every=0)
+
+
+def test_view_cli_without_display_or_file(tmp_path, monkeypatch, capsys):
+    parser = argparse.ArgumentParser(prog="mjswarm")
+    recording.register_cli(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["view", str(tmp_path / "missing.rrd")])
+    assert args.func(args) == 2
+    assert "no recording at" in capsys.readouterr().err
+    if sys.platform == "darwin" or sys.platform.startswith("win"):
+        return
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    rrd = tmp_path / "x.rrd"
+    rrd.write_bytes(b"")
+    args = parser.parse_args(["view", str(rrd)])
+    assert args.func(args) == 2
+    err = capsys.readouterr().err
+    assert "no display" in err and err.count("\n") == 1

@@ -1,0 +1,414 @@
+"""Tests of mjswarm.video: frame timing, layout and camera maths without OpenGL; rendered videos
+decoded back (frame count, size, content, a robot's pixel track, labelled tiles); atomic writes
+on failure; the OpenGL fallback; the ``compare`` CLI."""
+
+import argparse
+import colorsys
+import glob
+import math
+import os
+
+import numpy as np
+import pytest
+
+from mjswarm import video
+from mjswarm.model import robot_color
+from mjswarm.run import run_scenario
+from mjswarm.scenarios import load_scenario, with_changes
+
+FPS = 30
+
+
+@pytest.fixture(scope="module")
+def run4():
+    """The paper scenario, first 4 s (elkilany2020 / pid)."""
+    return run_scenario(with_changes(load_scenario("paper"), ["duration=4.0"]))
+
+
+@pytest.fixture(scope="module")
+def quad_runs():
+    """The 2 x 2 of fields x controllers, 2 s each except merheb2018/smc (1 s)."""
+    runs = []
+    for field in ("elkilany2020", "merheb2018"):
+        for controller in ("pid", "smc"):
+            duration = 1.0 if (field, controller) == ("merheb2018", "smc") else 2.0
+            s = with_changes(
+                load_scenario("paper"),
+                [f"duration={duration}", f"field.kind={field}", f"controller.kind={controller}"],
+            )
+            runs.append((f"{field} / {controller}", run_scenario(s)))
+    return runs
+
+
+def read_frames(path):
+    import imageio.v2 as iio
+
+    with iio.get_reader(path, format="FFMPEG") as reader:
+        return np.stack([np.asarray(f) for f in reader])
+
+
+def robot_blob(frame, i, n):
+    """Centroid (column, row) of robot i's disc: its hue, fully saturated (trails, blended with
+    the floor, are paler)."""
+    hsv = np.apply_along_axis(lambda p: colorsys.rgb_to_hsv(*(p / 255.0)), -1, frame)
+    hue = colorsys.rgb_to_hsv(*robot_color(i, n)[:3])[0]
+    dh = np.abs((hsv[..., 0] - hue + 0.5) % 1.0 - 0.5)
+    mask = (dh < 0.05) & (hsv[..., 1] > 0.55) & (hsv[..., 2] > 0.3)
+    rows, cols = np.nonzero(mask)
+    assert len(rows) >= 10, f"robot {i} not found in the frame"
+    return np.array([cols.mean(), rows.mean()])
+
+
+# --- pure parts --------------------------------------------------------------------------------
+
+
+def test_frame_times_cover_the_run_inclusive():
+    t = video.frame_times(4.0, 30)
+    assert len(t) == 121 and abs(len(t) - math.ceil(4.0 * 30)) <= 1
+    assert t[0] == 0.0 and t[-1] == pytest.approx(4.0)
+    np.testing.assert_allclose(np.diff(t), 1 / 30)
+    assert len(video.frame_times(80.0, 30)) == 2401
+    assert len(video.frame_times(1.01, 10)) == 11  # 1.0 s is the last whole frame
+
+
+def test_sample_positions_interpolates_and_holds_the_ends():
+    t = np.array([0.0, 1.0, 2.0])
+    pos = np.array([[[0.0, 0.0]], [[2.0, 4.0]], [[2.0, 6.0]]])  # (T, N=1, 2)
+    got = video.sample_positions(t, pos, np.array([-1.0, 0.25, 1.5, 2.0, 9.0]))
+    np.testing.assert_allclose(
+        got[:, 0], [[0, 0], [0.5, 1.0], [2.0, 5.0], [2.0, 6.0], [2.0, 6.0]]
+    )
+
+
+def test_grid_layout_tiles_are_macro_blocks_inside_the_frame():
+    assert video.grid_layout(2, 1280, 720) == [(0, 0, 640, 720), (640, 0, 640, 720)]
+    tiles = video.grid_layout(4, 1280, 720)
+    assert [t[2:] for t in tiles] == [(640, 352)] * 4
+    for n in (1, 2, 3, 4):
+        for w, h in ((1280, 720), (640, 480), (336, 208)):
+            tiles = video.grid_layout(n, w, h)
+            assert len(tiles) == n
+            masks = np.zeros((h, w), int)
+            for x, y, tw, th in tiles:
+                assert tw % 16 == 0 and th % 16 == 0
+                assert 0 <= x and x + tw <= w and 0 <= y and y + th <= h
+                masks[y : y + th, x : x + tw] += 1
+            assert masks.max() == 1  # no overlap
+    with pytest.raises(ValueError, match="2 to 4 runs, got 5"):
+        video.grid_layout(5, 1280, 720)
+    with pytest.raises(ValueError, match="too small for 4 tiles"):
+        video.grid_layout(4, 160, 112)
+
+
+def test_following_camera_keeps_every_robot_in_view(run4):
+    s, tr = run4.scenario, run4.trajectory
+    times = video.frame_times(float(tr.t[-1]), FPS)
+    pos = video.sample_positions(tr.t, tr.pos, times)
+    w, h = 640, 352
+    views = video.camera_views(pos, fps=FPS, aspect=w / h, camera="top", scenario=s)
+    for k in range(len(times)):
+        px = video.project_top(views, k, pos[k], w, h)
+        assert (px[:, 0] > 8).all() and (px[:, 0] < w - 8).all(), k
+        assert (px[:, 1] > 8).all() and (px[:, 1] < h - 8).all(), k
+    # smooth: the view moves by a small fraction of itself per frame
+    step = np.linalg.norm(np.diff(views.center, axis=0), axis=1)
+    assert (step < 0.05 * views.half_height[1:]).all()
+    assert (np.abs(np.diff(views.half_height)) < 0.05 * views.half_height[1:]).all()
+    # the fixed view holds still and shows every sample and the target
+    fixed = video.camera_views(
+        pos, fps=FPS, aspect=w / h, camera="fixed", scenario=s, all_pos=tr.pos
+    )
+    assert np.ptp(fixed.center, axis=0).max() == 0 and np.ptp(fixed.half_height) == 0
+    px = video.project_top(fixed, 0, np.concatenate([tr.pos.reshape(-1, 2), [s.target.position]]), w, h)
+    assert (px >= 0).all() and (px[:, 0] <= w).all() and (px[:, 1] <= h).all()
+
+
+def test_formation_is_the_triangle_of_side_d_des_around_the_target(run4):
+    s = run4.scenario
+    circle, triangle = video._formation_polylines(s, run4.trajectory.pos[-1])
+    target = np.asarray(s.target.position)
+    np.testing.assert_allclose(np.linalg.norm(circle - target, axis=1), s.target.deploy_distance)
+    sides = np.linalg.norm(np.diff(triangle, axis=0), axis=1)
+    np.testing.assert_allclose(sides, s.formation.desired_distance)
+    np.testing.assert_allclose(triangle[0], triangle[-1])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"width": 330}, r"width must be a multiple of 16 pixels .* got 330 \(nearest: 336\)"),
+        ({"height": 241}, r"height must be a multiple of 16 pixels .* got 241"),
+        ({"width": 0}, r"width must be a positive integer"),
+        ({"height": 4000}, r"height must be at most 2160"),
+        ({"fps": 0}, r"fps must be a positive number"),
+        ({"camera": "side"}, r"camera must be one of top, perspective, fixed, got 'side'"),
+    ],
+)
+def test_bad_options_raise_clear_errors_and_write_nothing(run4, tmp_path, kwargs, message):
+    out = tmp_path / "v.mp4"
+    with pytest.raises(ValueError, match=message):
+        video.render_video(run4, out, **kwargs)
+    with pytest.raises(ValueError, match=message):
+        video.render_comparison([("a", run4), ("b", run4)], out, **kwargs)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_comparison_rejects_bad_run_lists(run4, tmp_path):
+    with pytest.raises(ValueError, match="2 to 4 runs, got 1"):
+        video.render_comparison([("a", run4)], tmp_path / "v.mp4")
+    with pytest.raises(ValueError, match="2 to 4 runs, got 5"):
+        video.render_comparison([("a", run4)] * 5, tmp_path / "v.mp4")
+    with pytest.raises(ValueError, match=r"runs\[1\] must be a \(label, RunResult\) pair"):
+        video.render_comparison([("a", run4), run4], tmp_path / "v.mp4")
+
+
+def test_no_opengl_backend_is_a_clear_error(run4, tmp_path, monkeypatch, capsys):
+    def no_gl(model, width, height):
+        raise video._GLUnavailable("MUJOCO_GL=egl: Cannot initialize a EGL device display")
+
+    monkeypatch.setattr(video, "_open_renderer", no_gl)
+    monkeypatch.setattr(video, "_gl_backend", lambda: "egl")
+    out = tmp_path / "v.mp4"
+    monkeypatch.setattr(video, "_osmesa_available", lambda: False)
+    with pytest.raises(RuntimeError, match=r"no OpenGL backend .*EGL device.*libOSMesa is not"):
+        video.render_video(run4, out, width=160, height=128)
+    assert list(tmp_path.iterdir()) == []
+
+    # OSMesa present, but it fails too: both failures named, the fallback announced
+    def osmesa_fails(runs, path, options, *, backend):
+        assert backend == "osmesa"
+        raise video._GLUnavailable("MUJOCO_GL=osmesa: Failed to create OSMesa GL context.")
+
+    monkeypatch.setattr(video, "_osmesa_available", lambda: True)
+    monkeypatch.setattr(video, "_render_in_subprocess", osmesa_fails)
+    with pytest.raises(RuntimeError, match=r"EGL device.*OSMesa fallback failed.*libosmesa6"):
+        video.render_video(run4, out, width=160, height=128)
+    assert "rendering with OSMesa" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- rendered videos ---------------------------------------------------------------------------
+
+
+@pytest.mark.render
+def test_video_decodes_with_the_frames_asked_for(run4, tmp_path):
+    out = tmp_path / "run.mp4"
+    notes = []
+    video.render_video(
+        run4, out, width=320, height=240, camera="fixed", progress=lambda f, n: notes.append((f, n))
+    )
+    frames = read_frames(str(out))
+    duration = float(run4.trajectory.t[-1])
+    assert abs(len(frames) - math.ceil(duration * FPS)) <= 1
+    assert frames.shape[1:] == (240, 320, 3)
+    for k in (0, len(frames) // 2, len(frames) - 1):
+        assert frames[k].astype(float).var() > 50.0, f"frame {k} is blank"
+    assert notes[-1][0] == 1.0 and "frames/s" in notes[-1][1]
+    assert all(b >= a for (a, _), (b, _) in zip(notes, notes[1:], strict=False))
+    assert [p for p in tmp_path.iterdir()] == [out]  # no temporary file left
+
+    # each robot's disc sits where the camera model projects it, at the first and last frame,
+    # so it moved in the direction of the trajectory
+    s, tr = run4.scenario, run4.trajectory
+    times = video.frame_times(duration, FPS)
+    pos = video.sample_positions(tr.t, tr.pos, times)
+    views = video.camera_views(
+        pos, fps=FPS, aspect=320 / 240, camera="fixed", scenario=s, all_pos=tr.pos[::2]
+    )
+    for i in range(s.n_robots):
+        first = robot_blob(frames[0], i, s.n_robots)
+        last = robot_blob(frames[-1], i, s.n_robots)
+        expect_first, expect_last = video.project_top(views, 0, pos[[0, -1], i], 320, 240)
+        print(i, first - expect_first, last - expect_last)
+        assert np.linalg.norm(first - expect_first) < 3.0
+        assert np.linalg.norm(last - expect_last) < 3.0
+        moved_px = (last - first) * [1, -1]  # image rows grow downwards, y grows upwards
+        moved_m = tr.pos[-1, i] - tr.pos[0, i]
+        cos = moved_px @ moved_m / np.linalg.norm(moved_px) / np.linalg.norm(moved_m)
+        assert cos > 0.98, (i, moved_px, moved_m)
+
+
+@pytest.mark.render
+def test_comparison_has_four_distinct_labelled_tiles(quad_runs, tmp_path):
+    out = tmp_path / "cmp.mp4"
+    video.render_comparison(quad_runs, out, width=640, height=480)
+    frames = read_frames(str(out))
+    assert abs(len(frames) - math.ceil(2.0 * FPS)) <= 1  # the longest run sets the length
+    assert frames.shape[1:] == (480, 640, 3)
+    tiles = video.grid_layout(4, 640, 480)
+    last = frames[-1].astype(float)
+    crops = [last[y : y + h, x : x + w] for x, y, w, h in tiles]
+    for a in range(4):
+        assert crops[a].var() > 50.0
+        for b in range(a + 1, 4):
+            assert np.abs(crops[a] - crops[b]).mean() > 2.0, (a, b)
+    # the label box at each tile's top-left: darkened floor with bright text in it
+    strips = [c[2:16, 2:150] for c in crops]
+    for strip in strips:
+        assert np.median(strip) < 130.0  # the dark box
+        assert (strip.min(axis=-1) > 200).sum() >= 30  # white text pixels
+    for a in range(4):
+        for b in range(a + 1, 4):
+            assert np.abs(strips[a] - strips[b]).mean() > 1.0  # different labels
+    # merheb2018 / smc (1 s) holds its last frame; the others keep moving
+    prev = frames[-8].astype(float)
+    x, y, w, h = tiles[3]
+    held = np.abs(last[y : y + h, x : x + w] - prev[y : y + h, x : x + w]).mean()
+    x, y, w, h = tiles[0]
+    moving = np.abs(last[y : y + h, x : x + w] - prev[y : y + h, x : x + w]).mean()
+    assert held < 0.5 and moving > 1.0, (held, moving)
+
+
+@pytest.mark.render
+def test_writer_failure_midway_leaves_no_file(run4, tmp_path, monkeypatch):
+    real = video._open_writer
+
+    class Failing:
+        def __init__(self, path, fps):
+            self.inner, self.n = real(path, fps), 0
+
+        def append_data(self, frame):
+            self.n += 1
+            if self.n == 6:
+                raise OSError("disk full")
+            self.inner.append_data(frame)
+
+        def close(self):
+            self.inner.close()
+
+    monkeypatch.setattr(video, "_open_writer", Failing)
+    out = tmp_path / "v.mp4"
+    with pytest.raises(RuntimeError, match=r"could not write video .*v\.mp4.*: disk full"):
+        video.render_video(run4, out, width=160, height=128)
+    assert list(tmp_path.iterdir()) == []
+
+    # an older file under the final name is left as it was
+    out.write_bytes(b"old video")
+    with pytest.raises(RuntimeError, match="disk full"):
+        video.render_video(run4, out, width=160, height=128)
+    assert out.read_bytes() == b"old video"
+    assert list(tmp_path.iterdir()) == [out]
+
+
+@pytest.mark.render
+def test_frame_count_mismatch_is_an_error(run4, tmp_path, monkeypatch):
+    monkeypatch.setattr(video, "_count_frames", lambda path: 3)
+    out = tmp_path / "v.mp4"
+    with pytest.raises(RuntimeError, match=r"holds 3 frames, 121 were written"):
+        video.render_video(run4, out, width=160, height=128)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.render
+def test_child_process_rendering_writes_the_same_video(run4, tmp_path):
+    """The fallback path (here with EGL in the child, as OSMesa is not installed here)."""
+    out = tmp_path / "child.mp4"
+    notes = []
+    options = dict(
+        width=160,
+        height=128,
+        fps=10,
+        camera="top",
+        progress=lambda f, n: notes.append(f),
+        antialias=False,
+    )
+    video._render_in_subprocess([(None, run4)], str(out), options, backend="egl")
+    assert len(read_frames(str(out))) == 41
+    assert notes and notes[-1] == 1.0
+    assert glob.glob(str(tmp_path / ".*partial*")) == []
+
+
+@pytest.mark.render
+def test_perspective_camera_renders(run4, tmp_path):
+    out = tmp_path / "p.mp4"
+    video.render_video(run4, out, width=160, height=128, fps=5, camera="perspective")
+    frames = read_frames(str(out))
+    assert len(frames) == 21 and frames[-1].astype(float).var() > 50.0
+
+
+@pytest.mark.render
+def test_bench_fps_measures_something():
+    fps = video.bench_fps(160, 128, 10)
+    assert 0.5 < fps < 10_000
+
+
+# --- CLI ---------------------------------------------------------------------------------------
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="mjswarm")
+    video.register_cli(p.add_subparsers(dest="command", required=True))
+    return p
+
+
+def test_parse_runs_accepts_the_grid_and_rejects_bad_items():
+    assert video.parse_runs(video.DEFAULT_RUNS) == [
+        ("elkilany2020", "pid"),
+        ("elkilany2020", "smc"),
+        ("merheb2018", "pid"),
+        ("merheb2018", "smc"),
+    ]
+    assert video.parse_runs(" merheb2018/smc , elkilany2020/pid ") == [
+        ("merheb2018", "smc"),
+        ("elkilany2020", "pid"),
+    ]
+    allowed = r"FIELD/CONTROLLER with FIELD in \{elkilany2020, merheb2018\} and CONTROLLER in"
+    for bad in ("merheb2018/lqr,elkilany2020/pid", "merheb2018,elkilany2020/pid", "x/pid,y/smc"):
+        with pytest.raises(ValueError, match=allowed) as e:
+            video.parse_runs(bad)
+        assert "\n" not in str(e.value)
+    with pytest.raises(ValueError, match="2 to 4 runs"):
+        video.parse_runs("merheb2018/pid")
+    with pytest.raises(ValueError, match="twice"):
+        video.parse_runs("merheb2018/pid,merheb2018/pid")
+
+
+def test_compare_parser_defaults():
+    args = parser().parse_args(["compare", "--out", "cmp.mp4"])
+    assert (args.scenario, args.runs, args.width, args.height, args.fps, args.camera) == (
+        "paper",
+        video.DEFAULT_RUNS,
+        1280,
+        720,
+        30.0,
+        "top",
+    )
+    assert args.func is video._cmd_compare
+
+
+def test_compare_rejects_bad_sizes_before_simulating(tmp_path):
+    args = parser().parse_args(
+        ["compare", "--out", str(tmp_path / "c.mp4"), "--width", "1000", "--height", "720"]
+    )
+    with pytest.raises(ValueError, match="width must be a multiple of 16"):
+        args.func(args)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.render
+def test_compare_command_writes_a_side_by_side_video(tmp_path, capsys):
+    out = tmp_path / "sub" / "cmp.mp4"
+    args = parser().parse_args(
+        [
+            "compare",
+            "--runs",
+            "elkilany2020/pid,merheb2018/smc",
+            "--out",
+            str(out),
+            "--set",
+            "duration=1.0",
+            "--width",
+            "320",
+            "--height",
+            "128",
+            "--fps",
+            "10",
+            "--quiet",
+        ]
+    )
+    assert args.func(args) == 0
+    frames = read_frames(str(out))
+    assert frames.shape == (11, 128, 320, 3)
+    left, right = frames[-1, :, :160].astype(float), frames[-1, :, 160:].astype(float)
+    assert np.abs(left - right).mean() > 2.0
+    assert f"wrote {out}" in capsys.readouterr().err
