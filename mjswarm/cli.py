@@ -271,9 +271,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_cmd_paper)
 
-    from mjswarm import recording
+    from mjswarm import recording, sweep
 
     recording.register_cli(sub)
+    sweep.register_cli(sub)
     return parser
 
 

@@ -48,19 +48,21 @@ Execution:
 
   Every worker needs mjswarm installed and must run one thread (``--nthreads 1``; a worker with
   more threads is refused). A task whose worker dies is rescheduled by Dask, and after
-  ``distributed.scheduler.allowed-failures`` deaths (default 3) is recorded as failed ("worker
-  died ..."). Workers never render.
+  ``distributed.scheduler.allowed-failures`` deaths (default 3; set on the scheduler, e.g.
+  ``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=1 dask scheduler``) is recorded as failed
+  ("worker died ..."). Workers never render.
 
 Results: ``FILE.sqlite`` next to the sweep file (``--db PATH``), WAL mode, the parent process the
 only writer, one transaction per finished run, so an interrupted sweep (Ctrl-C, SIGTERM, even
 SIGKILL) leaves a consistent database and re-running the same command resumes it: finished runs
 are skipped, failed ones are retried only with ``--retry-failed``. Table ``runs`` has one row per
 run: ``id, idx, draw, repeat, seed, overrides`` (JSON), ``status`` ("ok" | "failed"), ``error``,
-``attempts, worker, finished_at``, the metrics of :data:`METRICS` (phase times [s], final
-distances and errors [m], minimum separations [m], collisions, max force [N] and speed [m/s],
-wall time [s]), the full run summary as JSON, MuJoCo/Python warnings of the run, and one column
-per swept key named after it (``"controller.kind"``; lists are stored as JSON). Table ``meta``
-records the base scenario; resuming a database made from a different base is refused.
+``attempts`` (1 on Dask, which retries on its own), ``worker, finished_at``, the metrics of
+:data:`METRICS` (phase times [s], final distances and errors [m], minimum separations [m],
+collisions, max force [N] and speed [m/s], wall time [s]), the full run summary as JSON, the
+MuJoCo/Python warnings of the run, and one column per swept key named after it
+(``"controller.kind"``; lists are stored as JSON). Table ``meta`` records the base scenario;
+resuming a database made from a different base is refused.
 
 Final errors: ``rt_error_desired = max_i |d_it - target.deploy_distance|`` and ``rr_error_desired
 = max_ij |d_ij - formation.desired_distance|`` (the paper's 0.16 m and 0.31 m, Section VI), and
@@ -323,8 +325,8 @@ def _canon(v: Any) -> str:
 def load_sweep(name_or_path: str | Path) -> Sweep:
     """Load a sweep file, or a bundled sweep by name (:data:`BUNDLED_SWEEPS`)."""
     path = Path(name_or_path)
-    if not path.exists() and str(name_or_path) in BUNDLED_SWEEPS:
-        text = BUNDLED_SWEEPS[str(name_or_path)]
+    text = None if path.exists() else bundled_sweep_text(str(name_or_path))
+    if text is not None:
         return sweep_from_dict(tomllib.loads(text), name=str(name_or_path))
     if not path.is_file():
         names = ", ".join(repr(n) for n in BUNDLED_SWEEPS)
@@ -334,6 +336,19 @@ def load_sweep(name_or_path: str | Path) -> Sweep:
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"sweep file {str(path)!r} is not valid TOML: {e}") from None
     return sweep_from_dict(data, name=path.stem, path=path)
+
+
+def bundled_sweep_text(name: str) -> str | None:
+    """The text of a bundled sweep: ``mjswarm/scenarios/sweeps/NAME.toml`` if it is installed,
+    else :data:`BUNDLED_SWEEPS`; ``None`` for an unknown name."""
+    from importlib import resources
+
+    if re.fullmatch(r"[A-Za-z0-9_-]+", name):
+        with contextlib.suppress(ModuleNotFoundError, FileNotFoundError, NotADirectoryError):
+            f = resources.files("mjswarm.scenarios").joinpath("sweeps", f"{name}.toml")
+            if f.is_file():
+                return f.read_text()
+    return BUNDLED_SWEEPS.get(name)
 
 
 def sweep_from_dict(
@@ -1105,7 +1120,7 @@ class _LocalWorker:
             self.proc.start()
         child.close()
         self.task: Run | None = None
-        self.ready = False
+        self.ready = False  # it has imported everything and said so
 
     def describe_death(self) -> str:
         self.proc.join(5.0)
@@ -1147,6 +1162,7 @@ def _run_local(
     ctx = mp.get_context("spawn")
     queue = deque(todo)
     attempts: dict[str, int] = {}
+    start_failures = 0  # workers in a row that died before they were ready
     pool: list[_LocalWorker] = []
     try:
         pool = [_LocalWorker(ctx) for _ in range(n_workers)]
@@ -1182,7 +1198,9 @@ def _run_local(
                 try:
                     while w.conn.poll():
                         msg = w.conn.recv()
-                        if msg[0] == "result" and msg[1] == w.task.id:
+                        if msg[0] == "ready":
+                            w.ready = True
+                        elif msg[0] == "result" and msg[1] == w.task.id:
                             run, w.task = w.task, None
                             on_result(run, msg[2], attempts[run.id])
                             break
@@ -1191,7 +1209,13 @@ def _run_local(
                 if w.task is not None and (died or not alive):
                     run, w.task = w.task, None
                     why = w.describe_death()
-                    if attempts[run.id] <= retries:
+                    if not w.ready:  # the environment is broken, not the run
+                        start_failures += 1
+                        if start_failures >= 3:
+                            raise RuntimeError(f"sweep workers die while starting ({why})")
+                        attempts[run.id] -= 1
+                        queue.appendleft(run)
+                    elif attempts[run.id] <= retries:
                         queue.appendleft(run)
                     else:
                         n = attempts[run.id]
@@ -1201,6 +1225,8 @@ def _run_local(
                             + ("s" if n > 1 else ""),
                         }
                         on_result(run, row, n)
+                    if w.ready:
+                        start_failures = 0
                     w.stop()
                     pool[i] = _LocalWorker(ctx)
     finally:
@@ -1559,6 +1585,8 @@ def register_cli(subparsers) -> argparse.ArgumentParser:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """The ``mjswarm sweep`` handler; returns the exit status (130 / 143 when interrupted)."""
+    if args.workers is not None and args.scheduler:
+        raise ValueError("--workers is for local processes: give --workers or --scheduler")
     sweep = load_sweep(args.file)
     db_path = Path(args.db) if args.db else default_db_path(sweep)
     if args.dry_run:

@@ -250,6 +250,8 @@ def test_cli_errors(tmp_path, capsys):
     path = write(tmp_path, SWEEP_B)
     assert sw.main([str(path), "--workers", "0"]) == 2
     assert "mjswarm: error: --workers must be >= 1, got 0" in capsys.readouterr().err
+    assert sw.main([str(path), "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "give --workers or --scheduler" in capsys.readouterr().err
     assert sw.main([str(path), "--report"]) == 2  # nothing has run yet
     assert "no sweep database at" in capsys.readouterr().err
 
@@ -285,6 +287,15 @@ def test_paper_sweep_is_200_valid_runs(capsys):
     out = capsys.readouterr().out
     assert "200 runs = 2 axis combinations x 100 draws x 1 repeat" in out
     assert "valid: 200 of 200 runs" in out
+
+
+def test_the_bundled_sweep_file_is_paper_sweep():
+    from importlib import resources
+
+    f = resources.files("mjswarm.scenarios").joinpath("sweeps", "paper_random.toml")
+    if not f.is_file():
+        pytest.skip("mjswarm/scenarios/sweeps/paper_random.toml is not saved yet")
+    assert f.read_text() == sw.PAPER_SWEEP
 
 
 # --- metrics -----------------------------------------------------------------------------------
@@ -464,7 +475,9 @@ def _count_rows(db: Path) -> int:
         conn.close()
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL], ids=str)
+@pytest.mark.parametrize(
+    "sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL], ids=lambda s: signal.Signals(s).name
+)
 def test_an_interrupted_sweep_resumes_to_every_run_exactly_once(tmp_path, sig):
     text = SHORT.replace("duration = 1.0", "duration = 2.0").format(
         top="", body='[axes]\n"controller.kind" = ["pid", "smc"]\n'
