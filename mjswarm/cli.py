@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # off-screen rendering; must precede importing mujoco
 
 from mjswarm.config import ConfigError
 
@@ -271,9 +274,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_cmd_paper)
 
-    from mjswarm import recording, sweep
+    from mjswarm import recording, sweep, video
 
     recording.register_cli(sub)
+    video.register_cli(sub)
     sweep.register_cli(sub)
     return parser
 

@@ -140,8 +140,8 @@ def _shade_phases(ax, phases: dict, t_end: float) -> None:
     for start_key, end_key, colour, label in PHASE_SHADES.values():
         start = 0.0 if start_key is None else phases.get(start_key)
         end = phases.get(end_key)
-        if start is None:
-            continue
+        if start is None or (start_key is None and end is None):
+            continue  # a phase that never began, or a gathering that never completed
         ax.axvspan(start, t_end if end is None else end, color=colour, alpha=0.35, lw=0,
                    label=label)  # fmt: skip
 

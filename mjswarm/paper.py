@@ -35,7 +35,7 @@ from mjswarm.config import Scenario, scenario_to_dict
 from mjswarm.progress import Progress
 from mjswarm.report import write_json
 from mjswarm.run import RunResult, format_summary, make_tracker, run_scenario
-from mjswarm.scenarios import load_scenario, random_positions
+from mjswarm.scenarios import load_scenario
 
 TABLE_III = {  # the paper's Table III
     "gathering_end": (6.31, 8.86),
@@ -87,14 +87,8 @@ def paper_runs(opts: PaperOptions) -> dict[str, Scenario]:
             runs[f"{field}_{ctrl}"] = load_scenario(
                 "paper", [*overrides, f"field.kind={field}", f"controller.kind={ctrl}"]
             )
-    three = "[{position = [17.976, -3.877]}, {position = [8.0, 6.0]}, {position = [24.0, 5.0]}]"
-    runs["fig6a_obstacles"] = load_scenario(
-        "paper", [*overrides, f"obstacles={three}", "name='fig6a: three obstacles'"]
-    )
-    initial = random_positions(3, seed=6, low=(-15.0, -15.0), high=(0.0, 15.0), min_separation=2)
-    runs["fig6b_initial"] = load_scenario(
-        "paper", [*overrides, f"robots.initial={initial}", "name='fig6b: other start'"]
-    )
+    runs["fig6a_obstacles"] = load_scenario("fig6a_obstacles", overrides)
+    runs["fig6b_initial"] = load_scenario("fig6b_initial", overrides)
     return runs
 
 

@@ -13,7 +13,7 @@ radius ``field.d_lim_obstacle``, the target pad):
 
 * a disc under each robot in its colour (:func:`mjswarm.model.robot_color`), at least a few
   pixels wide whatever the zoom, and a fading trail of its last ``TRAIL_SECONDS`` of motion
-  (capsules whose alpha falls linearly with age);
+  (line segments whose alpha falls linearly with age);
 * the desired formation on the floor: the circle of radius ``target.deploy_distance`` around the
   target and, for 3 robots, the equilateral triangle of side ``formation.desired_distance``
   inscribed in it (circumradius ``d_des / sqrt(3)`` = 2.89 m for 5 m, the paper's 2.88 m). The
@@ -76,14 +76,20 @@ if TYPE_CHECKING:  # heavy imports stay lazy: the CLI imports this module to bui
 
 __all__ = [
     "CAMERAS",
+    "DEFAULT_RUNS",
     "MAX_HEIGHT",
     "MAX_WIDTH",
+    "Views",
     "bench_fps",
+    "camera_views",
     "frame_times",
     "grid_layout",
+    "parse_runs",
+    "project_top",
     "register_cli",
     "render_comparison",
     "render_video",
+    "sample_positions",
 ]
 
 CAMERAS = ("top", "perspective", "fixed")
@@ -91,7 +97,7 @@ MACRO_BLOCK = 16  # [px] H.264 macro block; frame and tile sizes are multiples o
 MAX_WIDTH, MAX_HEIGHT = 3840, 2160  # [px] largest frame we agree to render
 MIN_TILE = 64  # [px] smallest tile side of a comparison grid
 TRAIL_SECONDS = 5.0  # [s] length of the fading path trails
-TRAIL_SEGMENTS = 50  # capsules per trail
+TRAIL_SEGMENTS = 50  # line segments per trail
 TRAIL_ALPHA = 0.75  # alpha of the newest trail segment
 FOLLOW_TAU = 1.5  # [s] time constant of the following camera's smoothing
 PERSPECTIVE_ELEVATION = -55.0  # [deg]
@@ -261,7 +267,7 @@ def camera_views(
     center = (lo + hi) / 2
     d_des = scenario.formation.desired_distance
     pad = 2.0 + 0.5 * d_des  # [m] room around the outermost robots (trails, discs, labels)
-    minimum = 1.5 * d_des + pad  # [m] never zoom in closer than a formation's size
+    minimum = d_des + pad  # [m] never zoom in closer than a formation's size
     needed = np.maximum(_half_height_needed(pos, center, aspect, pad), minimum)
     alpha = 1.0 - math.exp(-1.0 / (fps * FOLLOW_TAU))
     center = _smooth(center, alpha)
@@ -599,11 +605,17 @@ def _temp_path(path: str) -> str:
         dir=directory, prefix=f".{os.path.basename(path)}.", suffix=".partial.mp4"
     )
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would carry over to the final file
     return tmp
 
 
 def _open_writer(path: str, fps: float):
-    """The ffmpeg writer (imageio + imageio-ffmpeg): H.264, yuv420p, 16-pixel macro blocks."""
+    """The ffmpeg writer (imageio + imageio-ffmpeg): H.264, yuv420p, 16-pixel macro blocks.
+
+    x264's ``veryfast`` preset: a third of the default's CPU time per frame here (the encoder
+    shares the CPU with llvmpipe), and for these flat scenes even smaller files."""
     import imageio.v2 as iio
 
     return iio.get_writer(
@@ -615,6 +627,7 @@ def _open_writer(path: str, fps: float):
         pixelformat="yuv420p",
         macro_block_size=MACRO_BLOCK,
         ffmpeg_log_level="error",
+        output_params=["-preset", "veryfast"],
     )
 
 
@@ -633,7 +646,10 @@ def _encode(
     progress: ProgressFn | None,
 ) -> None:
     """Encode frames ``make_frame(0 .. n_frames-1)`` into ``path``, atomically."""
-    tmp = _temp_path(path)
+    try:
+        tmp = _temp_path(path)
+    except OSError as e:
+        raise RuntimeError(f"could not write video {path!r}: {e}") from e
     writer = None
     start = time.perf_counter()
     step = max(1, n_frames // 100)
@@ -726,33 +742,38 @@ def _render(
 
 
 def _render_any(runs, path: str, options: dict) -> None:
-    """Render in this process; if no OpenGL context can be made, in an OSMesa child process."""
+    """Render in this process; if its OpenGL backend cannot make a context, in a child process
+    with ``MUJOCO_GL=egl`` (unless that is the backend that failed), then ``osmesa``."""
     try:
         _render(runs, path, **options)
-    except _GLUnavailable as first:
-        if _gl_backend() == "osmesa":
-            raise RuntimeError(_no_gl_message(str(first), None)) from None
-        if not _osmesa_available():
-            raise RuntimeError(
-                _no_gl_message(str(first), "libOSMesa is not installed")
-            ) from None
+        return
+    except _GLUnavailable as e:
+        failures = [str(e)]
+    current = _gl_backend()
+    for backend in ("egl", "osmesa"):
+        if backend == current:
+            continue
+        if backend == "osmesa" and not _osmesa_available():
+            failures.append("MUJOCO_GL=osmesa: libOSMesa is not installed")
+            continue
         print(
-            f"mjswarm: off-screen OpenGL failed ({first}); rendering with OSMesa (software) in "
-            f"a child process",
+            f"mjswarm: off-screen OpenGL failed ({failures[-1]}); rendering with "
+            f"MUJOCO_GL={backend} in a child process",
             file=sys.stderr,
         )
         try:
-            _render_in_subprocess(runs, path, options, backend="osmesa")
-        except _GLUnavailable as second:
-            raise RuntimeError(_no_gl_message(str(first), str(second))) from None
+            _render_in_subprocess(runs, path, options, backend=backend)
+            return
+        except _GLUnavailable as e:
+            failures.append(str(e))
+    raise RuntimeError(_no_gl_message(failures))
 
 
-def _no_gl_message(first: str, second: str | None) -> str:
-    fallback = f"OSMesa fallback failed ({second})" if second else "no fallback is left"
+def _no_gl_message(failures: list[str]) -> str:
     return (
-        f"no OpenGL backend can render off-screen: {first}; {fallback}. Install the EGL "
-        f"packages (Debian: libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1) or OSMesa "
-        f"(libosmesa6), and set MUJOCO_GL before mujoco is imported"
+        f"no OpenGL backend can render off-screen ({'; '.join(failures)}). Install EGL "
+        f"(Debian: libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1) or OSMesa (libosmesa6), and "
+        f"set MUJOCO_GL=egl or osmesa before mujoco is first imported"
     )
 
 

@@ -7,7 +7,11 @@ import colorsys
 import glob
 import math
 import os
+import re
+import stat
+import subprocess
 
+import imageio_ffmpeg
 import numpy as np
 import pytest
 
@@ -41,21 +45,44 @@ def quad_runs():
 
 
 def read_frames(path):
-    import imageio.v2 as iio
+    """Decode a video into ``(F, H, W, 3)`` uint8 with the ffmpeg that imageio-ffmpeg ships.
 
-    with iio.get_reader(path, format="FFMPEG") as reader:
-        return np.stack([np.asarray(f) for f in reader])
+    Not through imageio's reader: read to the end, its ``read_frames`` leaves ffmpeg's pipes
+    open (imageio-ffmpeg issue #61), a ResourceWarning that pytest turns into an error."""
+    exe = imageio_ffmpeg.get_ffmpeg_exe()
+    info = subprocess.run([exe, "-hide_banner", "-i", str(path)], capture_output=True, text=True)
+    size = re.search(r"Video:.*?\b(\d{2,5})x(\d{2,5})\b", info.stderr)
+    assert size, info.stderr
+    width, height = int(size[1]), int(size[2])
+    raw = subprocess.run(
+        [exe, "-v", "error", "-i", str(path), "-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
+        capture_output=True,
+        check=True,
+    ).stdout
+    return np.frombuffer(raw, np.uint8).reshape(-1, height, width, 3)
+
+
+def erode(mask):
+    """Binary erosion with a 3 x 3 square."""
+    out = mask.copy()
+    out[1:-1, 1:-1] = np.logical_and.reduce(
+        [mask[1 + dy : mask.shape[0] - 1 + dy, 1 + dx : mask.shape[1] - 1 + dx]
+         for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+    )  # fmt: skip
+    out[[0, -1]] = False
+    out[:, [0, -1]] = False
+    return out
 
 
 def robot_blob(frame, i, n):
-    """Centroid (column, row) of robot i's disc: its hue, fully saturated (trails, blended with
-    the floor, are paler)."""
+    """Centroid (column, row) of robot i's disc: pixels of its hue, saturated, after an erosion
+    that removes its thin trail (2 px at 240 rows; the disc is 8 px across)."""
     hsv = np.apply_along_axis(lambda p: colorsys.rgb_to_hsv(*(p / 255.0)), -1, frame)
     hue = colorsys.rgb_to_hsv(*robot_color(i, n)[:3])[0]
     dh = np.abs((hsv[..., 0] - hue + 0.5) % 1.0 - 0.5)
-    mask = (dh < 0.05) & (hsv[..., 1] > 0.55) & (hsv[..., 2] > 0.3)
+    mask = erode((dh < 0.05) & (hsv[..., 1] > 0.5) & (hsv[..., 2] > 0.3))
     rows, cols = np.nonzero(mask)
-    assert len(rows) >= 10, f"robot {i} not found in the frame"
+    assert len(rows) >= 4, f"robot {i} not found in the frame"
     return np.array([cols.mean(), rows.mean()])
 
 
@@ -75,9 +102,7 @@ def test_sample_positions_interpolates_and_holds_the_ends():
     t = np.array([0.0, 1.0, 2.0])
     pos = np.array([[[0.0, 0.0]], [[2.0, 4.0]], [[2.0, 6.0]]])  # (T, N=1, 2)
     got = video.sample_positions(t, pos, np.array([-1.0, 0.25, 1.5, 2.0, 9.0]))
-    np.testing.assert_allclose(
-        got[:, 0], [[0, 0], [0.5, 1.0], [2.0, 5.0], [2.0, 6.0], [2.0, 6.0]]
-    )
+    np.testing.assert_allclose(got[:, 0], [[0, 0], [0.5, 1.0], [2.0, 5.0], [2.0, 6.0], [2.0, 6.0]])
 
 
 def test_grid_layout_tiles_are_macro_blocks_inside_the_frame():
@@ -119,8 +144,23 @@ def test_following_camera_keeps_every_robot_in_view(run4):
         pos, fps=FPS, aspect=w / h, camera="fixed", scenario=s, all_pos=tr.pos
     )
     assert np.ptp(fixed.center, axis=0).max() == 0 and np.ptp(fixed.half_height) == 0
-    px = video.project_top(fixed, 0, np.concatenate([tr.pos.reshape(-1, 2), [s.target.position]]), w, h)
+    px = video.project_top(
+        fixed, 0, np.concatenate([tr.pos.reshape(-1, 2), [s.target.position]]), w, h
+    )
     assert (px >= 0).all() and (px[:, 0] <= w).all() and (px[:, 1] <= h).all()
+
+
+def test_following_camera_keeps_up_with_sudden_fast_motion(run4):
+    """One robot sits still, another leaves at 25 m/s (the speed limit) at t = 1 s and stops
+    at t = 3 s: smoothing alone would lag behind the start and overshoot the stop."""
+    times = np.arange(121) / FPS
+    pos = np.zeros((len(times), 2, 2))
+    pos[:, 1, 0] = 25.0 * np.clip(times - 1.0, 0.0, 2.0)
+    w, h = 320, 240
+    views = video.camera_views(pos, fps=FPS, aspect=w / h, camera="top", scenario=run4.scenario)
+    for k in range(len(times)):
+        px = video.project_top(views, k, pos[k], w, h)
+        assert (px > 4).all() and (px[:, 0] < w - 4).all() and (px[:, 1] < h - 4).all(), k
 
 
 def test_formation_is_the_triangle_of_side_d_des_around_the_target(run4):
@@ -181,10 +221,33 @@ def test_no_opengl_backend_is_a_clear_error(run4, tmp_path, monkeypatch, capsys)
 
     monkeypatch.setattr(video, "_osmesa_available", lambda: True)
     monkeypatch.setattr(video, "_render_in_subprocess", osmesa_fails)
-    with pytest.raises(RuntimeError, match=r"EGL device.*OSMesa fallback failed.*libosmesa6"):
+    with pytest.raises(RuntimeError, match=r"EGL device.*OSMesa GL context.*libosmesa6") as e:
         video.render_video(run4, out, width=160, height=128)
-    assert "rendering with OSMesa" in capsys.readouterr().err
+    assert "\n" not in str(e.value)
+    assert "rendering with MUJOCO_GL=osmesa in a child process" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_fallback_tries_egl_then_osmesa_in_child_processes(run4, tmp_path, monkeypatch):
+    """mujoco imported before MUJOCO_GL was set (glfw, no display): EGL is tried in a child,
+    then OSMesa."""
+
+    def no_gl(model, width, height):
+        raise video._GLUnavailable("MUJOCO_GL=glfw: no display")
+
+    tried = []
+
+    def child(runs, path, options, *, backend):
+        tried.append(backend)
+        if backend == "egl":
+            raise video._GLUnavailable("MUJOCO_GL=egl: no EGL device")
+
+    monkeypatch.setattr(video, "_open_renderer", no_gl)
+    monkeypatch.setattr(video, "_gl_backend", lambda: "glfw")
+    monkeypatch.setattr(video, "_osmesa_available", lambda: True)
+    monkeypatch.setattr(video, "_render_in_subprocess", child)
+    assert video.render_video(run4, tmp_path / "v.mp4", width=160, height=128)
+    assert tried == ["egl", "osmesa"]
 
 
 # --- rendered videos ---------------------------------------------------------------------------
@@ -197,7 +260,7 @@ def test_video_decodes_with_the_frames_asked_for(run4, tmp_path):
     video.render_video(
         run4, out, width=320, height=240, camera="fixed", progress=lambda f, n: notes.append((f, n))
     )
-    frames = read_frames(str(out))
+    frames = read_frames(out)
     duration = float(run4.trajectory.t[-1])
     assert abs(len(frames) - math.ceil(duration * FPS)) <= 1
     assert frames.shape[1:] == (240, 320, 3)
@@ -206,6 +269,9 @@ def test_video_decodes_with_the_frames_asked_for(run4, tmp_path):
     assert notes[-1][0] == 1.0 and "frames/s" in notes[-1][1]
     assert all(b >= a for (a, _), (b, _) in zip(notes, notes[1:], strict=False))
     assert [p for p in tmp_path.iterdir()] == [out]  # no temporary file left
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask  # not the temp file's 0600
 
     # each robot's disc sits where the camera model projects it, at the first and last frame,
     # so it moved in the direction of the trajectory
@@ -219,9 +285,8 @@ def test_video_decodes_with_the_frames_asked_for(run4, tmp_path):
         first = robot_blob(frames[0], i, s.n_robots)
         last = robot_blob(frames[-1], i, s.n_robots)
         expect_first, expect_last = video.project_top(views, 0, pos[[0, -1], i], 320, 240)
-        print(i, first - expect_first, last - expect_last)
-        assert np.linalg.norm(first - expect_first) < 3.0
-        assert np.linalg.norm(last - expect_last) < 3.0
+        assert np.linalg.norm(first - expect_first) < 2.0, (i, first, expect_first)
+        assert np.linalg.norm(last - expect_last) < 2.0, (i, last, expect_last)
         moved_px = (last - first) * [1, -1]  # image rows grow downwards, y grows upwards
         moved_m = tr.pos[-1, i] - tr.pos[0, i]
         cos = moved_px @ moved_m / np.linalg.norm(moved_px) / np.linalg.norm(moved_m)
@@ -232,7 +297,7 @@ def test_video_decodes_with_the_frames_asked_for(run4, tmp_path):
 def test_comparison_has_four_distinct_labelled_tiles(quad_runs, tmp_path):
     out = tmp_path / "cmp.mp4"
     video.render_comparison(quad_runs, out, width=640, height=480)
-    frames = read_frames(str(out))
+    frames = read_frames(out)
     assert abs(len(frames) - math.ceil(2.0 * FPS)) <= 1  # the longest run sets the length
     assert frames.shape[1:] == (480, 640, 3)
     tiles = video.grid_layout(4, 640, 480)
@@ -251,12 +316,12 @@ def test_comparison_has_four_distinct_labelled_tiles(quad_runs, tmp_path):
         for b in range(a + 1, 4):
             assert np.abs(strips[a] - strips[b]).mean() > 1.0  # different labels
     # merheb2018 / smc (1 s) holds its last frame; the others keep moving
-    prev = frames[-8].astype(float)
+    prev = frames[-25].astype(float)  # t = 1.2 s, after merheb2018 / smc ended
     x, y, w, h = tiles[3]
     held = np.abs(last[y : y + h, x : x + w] - prev[y : y + h, x : x + w]).mean()
     x, y, w, h = tiles[0]
     moving = np.abs(last[y : y + h, x : x + w] - prev[y : y + h, x : x + w]).mean()
-    assert held < 0.5 and moving > 1.0, (held, moving)
+    assert held < 0.1 and moving > 1.0, (held, moving)
 
 
 @pytest.mark.render
@@ -313,7 +378,7 @@ def test_child_process_rendering_writes_the_same_video(run4, tmp_path):
         antialias=False,
     )
     video._render_in_subprocess([(None, run4)], str(out), options, backend="egl")
-    assert len(read_frames(str(out))) == 41
+    assert len(read_frames(out)) == 41
     assert notes and notes[-1] == 1.0
     assert glob.glob(str(tmp_path / ".*partial*")) == []
 
@@ -322,7 +387,7 @@ def test_child_process_rendering_writes_the_same_video(run4, tmp_path):
 def test_perspective_camera_renders(run4, tmp_path):
     out = tmp_path / "p.mp4"
     video.render_video(run4, out, width=160, height=128, fps=5, camera="perspective")
-    frames = read_frames(str(out))
+    frames = read_frames(out)
     assert len(frames) == 21 and frames[-1].astype(float).var() > 50.0
 
 
@@ -407,7 +472,7 @@ def test_compare_command_writes_a_side_by_side_video(tmp_path, capsys):
         ]
     )
     assert args.func(args) == 0
-    frames = read_frames(str(out))
+    frames = read_frames(out)
     assert frames.shape == (11, 128, 320, 3)
     left, right = frames[-1, :, :160].astype(float), frames[-1, :, 160:].astype(float)
     assert np.abs(left - right).mean() > 2.0
