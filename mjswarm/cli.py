@@ -148,7 +148,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
             try:
                 with Progress(text, enabled=not args.quiet) as progress:
                     result = run_scenario(
-                        scenario, chunk_observers=[logger] if logger else [], progress=progress
+                        scenario,
+                        chunk_observers=[logger] if logger else [],
+                        progress=progress,
+                        backend=args.backend,
                     )
             except SimulationError as e:
                 if logger is not None:
@@ -253,6 +256,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--viewer", action="store_true", help="stream to a local rerun viewer")
     p.add_argument("--connect", metavar="URL", help="stream to a running rerun viewer (gRPC)")
     p.add_argument("--video", metavar="FILE.mp4", help="render an mp4 (a grid with --compare)")
+    p.add_argument(
+        "--backend",
+        choices=["numba", "numpy"],
+        help="hot path: numba-compiled (default when numba imports) or plain NumPy",
+    )
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("steps", help="the step-response study: Tables I and II vs the paper")

@@ -338,8 +338,7 @@ class PhaseTracker:
         self._hist_d = np.empty((0, 0))
         self._n_hist = 0
         # metrics
-        self._min_rr = math.inf
-        self._min_ro = math.inf
+        self._min_d = np.empty(0)  # running minima of the robot-robot, robot-obstacle distances
         self._last_rt = np.empty(0)
         self._last_rr = np.empty(0)
         self._events: list[PhaseEvent] = []
@@ -350,9 +349,18 @@ class PhaseTracker:
         return self._n_samples if self._n_robots is not None else 0
 
     def _first_sample(self, n_robots: int) -> None:
-        self._n_robots = n_robots
-        self._iu, self._ju = np.triu_indices(n_robots, 1)
-        self._n_pairs = self._iu.size
+        n, m = n_robots, self._obstacles.shape[0]
+        self._n_robots = n
+        iu, ju = np.triu_indices(n, 1)
+        self._n_pairs = iu.size
+        # Every distance of a sample comes from one gather over the points [robots; obstacles;
+        # target]: robot pairs (triu order), robot-obstacle (robot-major, (N, M)), robot-target.
+        robots = np.arange(n)
+        self._ia = np.concatenate([iu, np.repeat(robots, m), robots])
+        self._ib = np.concatenate([ju, n + np.tile(np.arange(m), n), np.full(n, n + m)])
+        self._points = np.concatenate([np.zeros((n, 2)), self._obstacles, self._target[None, :]])
+        self._n_ro = n * m
+        self._min_d = np.full(self._n_pairs + self._n_ro, math.inf)
         self._n_samples = 0
         self._hist_t = np.empty(_INITIAL_CAPACITY)
         self._hist_d = np.empty((_INITIAL_CAPACITY, n_robots))
@@ -382,23 +390,24 @@ class PhaseTracker:
         self._last_t = t
         self._n_samples += 1
 
-        diff = pos[self._iu] - pos[self._ju]
-        d_rr = np.sqrt(diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1])
-        diff = pos[:, None, :] - self._obstacles[None, :, :]
-        d_ro = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])
-        diff = pos - self._target
-        d_rt = np.sqrt(diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1])
+        # The same floats as phases_from_trajectory (p_i - p_x, then sqrt(dx*dx + dy*dy)), from
+        # a few NumPy calls: the per-call overhead, not the arithmetic, is the cost here.
+        points = self._points
+        points[: self._n_robots] = pos
+        diff = points[self._ia] - points[self._ib]
+        sq = diff * diff
+        d = np.sqrt(sq[:, 0] + sq[:, 1])
+        n_pairs, n_near = self._n_pairs, self._n_pairs + self._n_ro
+        d_rr = d[:n_pairs]
+        d_rt = d[n_near:]
         self._last_rr = d_rr
         self._last_rt = d_rt
-        if self._n_pairs:
-            self._min_rr = min(self._min_rr, float(d_rr.min()))
-        if d_ro.size:
-            self._min_ro = min(self._min_ro, float(d_ro.min()))
+        np.minimum(self._min_d, d[:n_near], out=self._min_d)
 
         if self._gathering_end is None:
             self._update_gathering(t, d_rr)
-        if d_ro.size:
-            self._update_obstacles(t, d_ro)
+        if self._n_ro:
+            self._update_obstacles(t, d[n_pairs:n_near].reshape(self._n_robots, -1))
         self._update_deployment(t, d_rt)
 
     def _update_gathering(self, t: float, d_rr: NDArray[np.float64]) -> None:
@@ -476,6 +485,9 @@ class PhaseTracker:
         final_rr = self._last_rr.copy()
         final_rt.setflags(write=False)
         final_rr.setflags(write=False)
+        pairs, near = self._min_d[: self._n_pairs], self._min_d[self._n_pairs :]
+        min_rr = float(pairs.min()) if pairs.size else math.inf
+        min_ro = float(near.min()) if near.size else math.inf
         return Phases(
             gathering_end=self._gathering_end,
             obstacle_start=first_interval[0],
@@ -483,8 +495,8 @@ class PhaseTracker:
             deployment_start=self._deployment_start,
             deployment_end=deployment_end,
             obstacle_intervals=intervals,
-            min_robot_robot=self._min_rr,
-            min_robot_obstacle=self._min_ro,
+            min_robot_robot=min_rr,
+            min_robot_obstacle=min_ro,
             final_robot_target=final_rt,
             final_robot_robot=final_rr,
             events=_sorted_events(events),

@@ -4,6 +4,12 @@
 :class:`~mjswarm.phases.PhaseTracker` as an observer and returns a :class:`RunResult` whose
 ``summary()`` is what ``mjswarm run --json`` prints (seconds and metres; ``None`` for a phase
 that never happened).
+
+Backends (``backend=`` of :func:`make_simulation` and :func:`run_scenario`): ``"numpy"`` runs the
+field, the controller and the drive limits as NumPy inside the MuJoCo callbacks; ``"numba"``
+runs the same functions compiled into one call per step (:mod:`mjswarm.compiled`; the same
+trajectory within 1e-9 m, several times faster). The default, :func:`default_backend`, is
+``"numba"`` when numba imports and ``"numpy"`` otherwise.
 """
 
 from __future__ import annotations
@@ -17,12 +23,35 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from mjswarm import fields
+from mjswarm import compiled, fields
 from mjswarm.config import ConfigError, Scenario
 from mjswarm.controllers import make_controller
 from mjswarm.model import build_model
 from mjswarm.phases import Phases, PhaseTracker
 from mjswarm.simulation import ChunkObserver, SampleObserver, Simulation, Trajectory
+
+BACKENDS = compiled.BACKENDS  # ("numba", "numpy")
+
+
+def default_backend() -> str:
+    """``"numba"`` if numba imports, else ``"numpy"`` (no error: numba is optional)."""
+    return "numba" if compiled.available() else "numpy"
+
+
+def check_backend(backend: str | None) -> str:
+    """The backend to use: ``None`` means :func:`default_backend`.
+
+    Raises:
+        ConfigError: an unknown backend, or ``"numba"`` without numba installed.
+    """
+    if backend is None:
+        return default_backend()
+    if backend not in BACKENDS:
+        names = ", ".join(repr(b) for b in BACKENDS)
+        raise ConfigError(f"backend must be one of {names}, got {backend!r}")
+    if backend == "numba" and not compiled.available():
+        raise ConfigError("backend 'numba' needs the numba package, which does not import here")
+    return backend
 
 
 def controller_params(scenario: Scenario) -> dict[str, Any]:
@@ -81,31 +110,44 @@ def make_field(scenario: Scenario):
         raise ConfigError(str(e)) from None
 
 
+def _target(scenario: Scenario) -> np.ndarray:
+    return np.asarray(scenario.target.position, float)
+
+
+def _obstacles(scenario: Scenario) -> np.ndarray:
+    return np.asarray([o.position for o in scenario.obstacles], float).reshape(-1, 2)
+
+
 def make_reference(scenario: Scenario) -> Callable:
     """The reference source for the control callback: the field's ``v_ref`` and its analytic
     time derivative, clipped to the speed limit (``fields.clip_speed``)."""
-    field = make_field(scenario)
-    target = np.asarray(scenario.target.position, float)
-    obstacles = np.asarray([o.position for o in scenario.obstacles], float).reshape(-1, 2)
+    function, params = compiled.field_kernel(make_field(scenario))
+    target, obstacles = _target(scenario), _obstacles(scenario)
     v_max = scenario.plant.max_speed
-    core = _field_core(field)
 
     def reference(t: float, pos: np.ndarray, vel: np.ndarray):
-        v_ref, dv_ref = core(pos, vel, target, obstacles)
+        v_ref, dv_ref = function(pos, vel, target, obstacles, *params)
         return fields.clip_speed(v_ref, dv_ref, v_max)
 
     return reference
 
 
-def _field_core(field) -> Callable:
-    """Bind a field's parameters to its plain hot-path function."""
-    if isinstance(field, fields.Elkilany2020):
-        p = (field.d_des, field.d_lim_target, field.d_lim_obstacle, field.sensing_range)
-        return lambda pos, vel, tg, ob: fields.elkilany2020(pos, vel, tg, ob, *p)
-    fn = fields.merheb2018 if field.variant == "gazi_passino" else fields.merheb2018_printed
-    p = (field.d_des, field.beta, field.alpha, field.b, field.c, field.c_obstacle)
-    rng = field.sensing_range
-    return lambda pos, vel, tg, ob: fn(pos, vel, tg, ob, *p, rng)
+def make_law(scenario: Scenario, backend: str = "numba") -> compiled.KernelLaw:
+    """The scenario's whole control law in one call per step (:class:`compiled.KernelLaw`):
+    field, clipped reference, controller and drive limits, compiled with numba for
+    ``backend="numba"`` (loaded from the disk cache, or compiled now on a cold cache).
+
+    Raises:
+        ConfigError: a bad field or controller parameter (as for the NumPy backend).
+    """
+    return compiled.KernelLaw(
+        make_field(scenario),
+        make_speed_controller(scenario),
+        scenario.plant,
+        _target(scenario),
+        _obstacles(scenario),
+        backend=backend,
+    )
 
 
 def make_tracker(scenario: Scenario) -> PhaseTracker:
@@ -128,17 +170,33 @@ def make_simulation(
     observers: Sequence[SampleObserver] = (),
     chunk_observers: Sequence[ChunkObserver] = (),
     progress: Callable[[float], None] | None = None,
+    backend: str | None = None,
 ) -> Simulation:
-    """The closed-loop simulation of ``scenario`` (field reference + speed controller)."""
+    """The closed-loop simulation of ``scenario`` (field reference + speed controller).
+
+    Args:
+        backend: ``"numba"``, ``"numpy"`` or ``None`` for :func:`default_backend` (see the
+            module docstring).
+
+    Raises:
+        ConfigError: a bad scenario value or backend.
+    """
+    backend = check_backend(backend)
+    if backend == "numpy":
+        loop = {
+            "reference": make_reference(scenario),
+            "controller": make_speed_controller(scenario),
+        }
+    else:
+        loop = {"law": make_law(scenario, backend)}
     return Simulation(
         model if model is not None else build_model(scenario),
         plant=scenario.plant,
-        reference=make_reference(scenario),
-        controller=make_speed_controller(scenario),
         duration=scenario.duration,
         observers=observers,
         chunk_observers=chunk_observers,
         progress=progress,
+        **loop,
     )
 
 
@@ -213,11 +271,17 @@ def run_scenario(
     observers: Sequence[SampleObserver] = (),
     chunk_observers: Sequence[ChunkObserver] = (),
     progress: Callable[[float], None] | None = None,
+    backend: str | None = None,
 ) -> RunResult:
     """Simulate ``scenario`` and track its phases online.
 
+    Args:
+        backend: ``"numba"``, ``"numpy"`` or ``None`` for :func:`default_backend`; both give the
+            same run (within 1e-9 m), ``"numba"`` several times faster.
+
     Raises:
         SimulationError: the run diverged; ``partial`` holds the samples up to then.
+        ConfigError: a bad scenario value or backend.
     """
     tracker = make_tracker(scenario)
     sim = make_simulation(
@@ -225,6 +289,7 @@ def run_scenario(
         observers=[tracker, *observers],
         chunk_observers=chunk_observers,
         progress=progress,
+        backend=backend,
     )
     start = time.perf_counter()
     traj = sim.run()

@@ -4,7 +4,9 @@
 * ``mjcb_control`` is each robot's on-board loop: it reads the robot's own position and velocity,
   asks the reference source (a potential field, or a fixed step) for ``v_ref`` and its time
   derivative, runs the speed controller and writes the drive force (saturated, speed-limited:
-  :func:`mjswarm.plant.drive_force`) into ``ctrl``.
+  :func:`mjswarm.plant.drive_force`) into ``ctrl``. That loop is a *control law*: either composed
+  here from a reference source and a controller object (any Python objects; the NumPy backend),
+  or given whole, e.g. the compiled :class:`mjswarm.compiled.KernelLaw` (the numba backend).
 
 MuJoCo calls both callbacks from ``mj_forward`` too, so the controller is a pure function of
 (state, inputs); its new state is committed only when ``data.time`` has moved on, which makes a
@@ -38,6 +40,7 @@ _BAD_STATE = [  # MuJoCo warnings after which it silently resets state or zeroes
     int(mujoco.mjtWarning.mjWARN_BADQACC),
     int(mujoco.mjtWarning.mjWARN_BADCTRL),
 ]
+_BAD_STATE_INDEX = np.array(_BAD_STATE)
 
 
 class SimulationError(RuntimeError):
@@ -60,6 +63,23 @@ class SpeedController(Protocol):
     def force(
         self, state: np.ndarray, vel: np.ndarray, v_ref: np.ndarray, dv_ref: np.ndarray, dt: float
     ) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+class ControlLaw(Protocol):
+    """The whole on-board loop in one call: reference, controller and drive limits."""
+
+    def initial_state(self, n_robots: int) -> np.ndarray: ...
+
+    def control(
+        self, state: np.ndarray, t: float, pos: np.ndarray, vel: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(u, new_state, v_ref)``: applied force (N, 2) [N], the controller state after this
+        step (``state`` is not mutated) and the reference velocity (N, 2) [m/s]."""
+        ...
+
+    def friction(self, vel: np.ndarray) -> np.ndarray:
+        """The plant's friction force (N, 2) [N] at velocities ``vel`` (N, 2) [m/s]."""
+        ...
 
 
 class SampleObserver(Protocol):
@@ -135,6 +155,31 @@ def zero_reference(t: float, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarr
     return np.zeros_like(pos), np.zeros_like(pos)
 
 
+class ComposedLaw:
+    """The control law of a reference source, a speed controller and the plant's drive limits
+    (:func:`mjswarm.plant.drive_force`) and friction, all plain Python / NumPy."""
+
+    backend = "numpy"
+
+    def __init__(self, plant: Plant, reference: ReferenceSource, controller: SpeedController):
+        self.plant = plant
+        self.reference = reference
+        self.controller = controller
+
+    def initial_state(self, n_robots: int) -> np.ndarray:
+        return self.controller.initial_state(n_robots)
+
+    def control(self, state, t, pos, vel, dt):
+        v_ref, dv_ref = self.reference(t, pos, vel)
+        u_cmd, new_state = self.controller.force(state, vel, v_ref, dv_ref, dt)
+        p = self.plant
+        u = drive_force(u_cmd, vel, p.friction, p.mass, dt, p.max_force, p.max_speed, p.speed_limit)
+        return u, new_state, v_ref
+
+    def friction(self, vel):
+        return friction_force(vel, self.plant.friction)
+
+
 class Simulation:
     """One closed-loop run of a compiled swarm model.
 
@@ -143,6 +188,9 @@ class Simulation:
         plant: the robots' plant parameters (friction, limits, mass).
         reference: the reference source (field or step), called inside ``mjcb_control``.
         controller: the speed controller.
+        law: instead of ``reference`` and ``controller``, the whole control law (e.g. the
+            compiled :class:`mjswarm.compiled.KernelLaw` of :func:`mjswarm.run.make_simulation`
+            with ``backend="numba"``), which also gives the passive callback its friction.
         duration: simulated time [s]; must be a whole number of ``model.opt.timestep``.
         observers: objects with ``update(t, pos)`` fed every sample (e.g. the phase tracker).
         chunk_observers: objects with ``on_chunk(traj, lo, hi)`` fed every ``chunk`` samples
@@ -156,8 +204,9 @@ class Simulation:
         model: mujoco.MjModel,
         *,
         plant: Plant,
-        reference: ReferenceSource,
-        controller: SpeedController,
+        reference: ReferenceSource | None = None,
+        controller: SpeedController | None = None,
+        law: ControlLaw | None = None,
         duration: float,
         observers: Sequence[SampleObserver] = (),
         chunk_observers: Sequence[ChunkObserver] = (),
@@ -169,10 +218,15 @@ class Simulation:
                 "model.opt.integrator must be Euler: the controller state advances once per "
                 "step and the speed limit is exact for Euler"
             )
+        if law is None and (reference is None or controller is None):
+            raise TypeError("Simulation needs a reference and a controller, or a law")
+        if law is not None and (reference is not None or controller is not None):
+            raise TypeError("Simulation takes either a reference and a controller, or a law")
         self.model = model
         self.plant = plant
         self.reference = reference
         self.controller = controller
+        self.law = law if law is not None else ComposedLaw(plant, reference, controller)
         self.dt = float(model.opt.timestep)
         n_steps = duration / self.dt
         if abs(n_steps - round(n_steps)) > 1e-6 * max(1.0, n_steps):
@@ -191,7 +245,7 @@ class Simulation:
         self._reset_state()
 
     def _reset_state(self) -> None:
-        self._state = self.controller.initial_state(self.n_robots)
+        self._state = self.law.initial_state(self.n_robots)
         self._pending = self._state
         self._state_time = -math.inf
 
@@ -203,19 +257,14 @@ class Simulation:
         if data.time != self._state_time:  # a new physics step: commit the last step's state
             self._state = self._pending
             self._state_time = data.time
-        v_ref, dv_ref = self.reference(data.time, pos, vel)
-        u_cmd, self._pending = self.controller.force(self._state, vel, v_ref, dv_ref, self.dt)
-        p = self.plant
-        u = drive_force(
-            u_cmd, vel, p.friction, p.mass, self.dt, p.max_force, p.max_speed, p.speed_limit
-        )
+        u, self._pending, v_ref = self.law.control(self._state, data.time, pos, vel, self.dt)
         data.ctrl[:] = u.ravel()
         self._last_v_ref = v_ref
         self._last_u = u
 
     def _passive(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         vel = data.qvel.reshape(self.n_robots, 2)
-        data.qfrc_passive[:] += friction_force(vel, self.plant.friction).ravel()
+        data.qfrc_passive[:] += self.law.friction(vel).ravel()
 
     # --- the loop ------------------------------------------------------------------------------
     def run(self) -> Trajectory:
@@ -252,12 +301,7 @@ class Simulation:
                 pos = d.qpos.reshape(n, 2)
                 traj.pos[k] = pos
                 traj.vel[k] = d.qvel.reshape(n, 2)
-                if (
-                    not np.isfinite(d.qpos).all()
-                    or np.abs(d.qpos).max() > DIVERGENCE_LIMIT
-                    or np.abs(d.qvel).max() > DIVERGENCE_LIMIT
-                    or d.warning.number[_BAD_STATE].any()
-                ):
+                if _diverged(d):
                     partial = traj.head(k)
                     flush(k)
                     raise SimulationError(_divergence_message(d, n), partial)
@@ -281,6 +325,17 @@ class Simulation:
         if self.progress is not None:
             self.progress(1.0)
         return traj
+
+
+def _diverged(d: mujoco.MjData) -> bool:
+    """A non-finite position, a position or speed component beyond ``DIVERGENCE_LIMIT``, or a
+    bad-state warning. One reduction covers both "finite" and "within the limit" for ``qpos``:
+    ``max |q| <= limit`` is false for NaN and inf."""
+    return (
+        not np.abs(d.qpos).max() <= DIVERGENCE_LIMIT
+        or np.abs(d.qvel).max() > DIVERGENCE_LIMIT
+        or any(d.warning.number[_BAD_STATE_INDEX].tolist())
+    )
 
 
 def _divergence_message(d: mujoco.MjData, n: int) -> str:

@@ -989,6 +989,27 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+def _compile_kernels(sweep: Sweep, todo: list[Run]) -> None:
+    """Compile (or load from the disk cache) the numba law of every field/controller kind the
+    runs use, once, in this process: otherwise each new worker would compile the same kernels at
+    the same time on a cold cache. Invalid runs are left for the workers to report."""
+    from mjswarm.config import scenario_from_dict
+    from mjswarm.run import default_backend, make_law
+
+    if default_backend() != "numba":
+        return
+    seen = set()
+    for run in todo:
+        try:
+            scenario = scenario_from_dict(scenario_data(sweep.base_data, run.overrides))
+        except (ConfigError, ValueError):
+            continue
+        key = (scenario.field.kind, scenario.field.variant, scenario.controller.kind)
+        if key not in seen:
+            seen.add(key)
+            make_law(scenario)
+
+
 def run_sweep(
     sweep: Sweep,
     db_path: str | Path | None = None,
@@ -1030,6 +1051,8 @@ def run_sweep(
         stats = SweepStats(total=len(runs), skipped=len(runs) - len(todo))
         if not todo:
             return stats
+        if scheduler is None:
+            _compile_kernels(sweep, todo)
         todo_ids = {r.id for r in todo}
         prior_failed = sum(1 for r in runs if status.get(r.id) == "failed" and r.id not in todo_ids)
         t0 = [time.perf_counter()]

@@ -30,23 +30,31 @@ def _bare_us(model, steps):
 
 
 def bench_step(quick: bool) -> None:
+    from mjswarm.compiled import available
     from mjswarm.run import make_simulation
 
-    print("closed-loop step cost (paper field + PID, friction and limits in callbacks)")
-    print(f"{'N':>5} {'bare mj_step [us]':>18} {'closed loop [us]':>17} {'ratio':>7}")
+    backends = ("numpy", "numba") if available() else ("numpy",)
+    print("closed-loop step cost (paper field + PID, friction and limits in callbacks, phase")
+    print("tracker off), per backend; numba's compile (or cache load) is not in the step cost")
+    head = "".join(f" {b + ' [us]':>12} {'ratio':>6}" for b in backends)
+    print(f"{'N':>5} {'bare mj_step [us]':>18}{head}")
     for n in (3, 30, 300):
         steps = {3: 4000, 30: 2000, 300: 300}[n] // (4 if quick else 1)
         duration = steps * 0.001
         scenario = with_changes(layout(n, 1, seed=1), [f"duration={duration}"])
         model = build_model(scenario)
         bare = min(_bare_us(model, steps) for _ in range(3))
-        best = np.inf
-        for _ in range(3):
-            sim = make_simulation(scenario, model=model)
-            start = time.perf_counter()
-            sim.run()
-            best = min(best, 1e6 * (time.perf_counter() - start) / (steps + 1))
-        print(f"{n:5d} {bare:18.2f} {best:17.2f} {best / bare:7.1f}")
+        row = f"{n:5d} {bare:18.2f}"
+        for backend in backends:
+            make_simulation(scenario, model=model, backend=backend)  # compile / load once
+            best = np.inf
+            for _ in range(3):
+                sim = make_simulation(scenario, model=model, backend=backend)
+                start = time.perf_counter()
+                sim.run()
+                best = min(best, 1e6 * (time.perf_counter() - start) / (steps + 1))
+            row += f" {best:12.2f} {best / bare:6.1f}"
+        print(row)
 
 
 def bench_rerun(quick: bool) -> None:

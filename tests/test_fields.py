@@ -478,6 +478,7 @@ def test_bad_state_shapes_raise(pos, vel, target, obstacles, message):
 def test_plain_functions_compile_with_numba(monkeypatch):
     """The same source compiles with numba and gives the same numbers (about 45 s to compile)."""
     import numba
+
     for helper in ("_radial_sum", "_distances", "_inverse_cubic", "_target_terms"):
         monkeypatch.setattr(fields, helper, numba.njit(getattr(fields, helper)))
     rng = np.random.default_rng(6)

@@ -52,10 +52,9 @@ def test_every_file_exists_and_parses(paper_dir):
                  "fig5_elkilany2020", "fig6_variations", "table2_smc_steps"):  # fmt: skip
         image = iio.imread(paper_dir / f"{name}.png")
         assert image.ndim == 3 and image.shape[0] > 200
-    import imageio
+    import imageio_ffmpeg
 
-    with imageio.get_reader(paper_dir / "comparison.mp4") as reader:
-        n = sum(1 for _ in reader)
+    n, _ = imageio_ffmpeg.count_frames_and_secs(str(paper_dir / "comparison.mp4"))
     assert abs(n - 4 * 5) <= 1
     import rerun as rr
 

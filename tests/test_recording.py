@@ -369,7 +369,7 @@ def test_connect_streams_to_a_grpc_server(tmp_path):
         def complete() -> bool:  # the summary is the last thing logged
             try:
                 return "/runs/live/summary" in read_rrd(out)
-            except (OSError, ValueError):
+            except Exception:  # the server is still writing: a torn chunk at the end
                 return False
 
         _wait(complete, 15, "the data to reach the server's file")
