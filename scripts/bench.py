@@ -11,7 +11,11 @@ sweep: sweep throughput in runs/s with 1 and 2 worker processes, and the ratio.
 
 from __future__ import annotations
 
-import argparse
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported: off-screen rendering
+
+import argparse  # noqa: E402
 import time
 
 import mujoco
