@@ -34,8 +34,9 @@ from mjswarm import __version__
 from mjswarm.config import Scenario, scenario_to_dict
 from mjswarm.progress import Progress
 from mjswarm.report import write_json
-from mjswarm.run import RunResult, format_summary, make_tracker, run_scenario
+from mjswarm.run import RunResult, format_summary, offline_phases, run_scenario
 from mjswarm.scenarios import load_scenario
+from mjswarm.simulation import Trajectory
 
 TABLE_III = {  # the paper's Table III
     "gathering_end": (6.31, 8.86),
@@ -98,28 +99,16 @@ def _key(scenario: Scenario) -> str:
 
 
 def cached_run(scenario: Scenario, cache: Path, progress=None) -> RunResult:
-    """Run ``scenario`` or load its cached trajectory (phases are re-tracked from it)."""
-    from mjswarm.simulation import Trajectory
-
+    """Run ``scenario`` or load its cached trajectory (its phases are computed offline, which
+    equals the online tracker exactly: tests/test_run.py)."""
     path = cache / f"{_key(scenario)}.npz"
     if path.exists():
-        with np.load(path) as z:
-            traj = Trajectory(z["t"], z["pos"], z["vel"], z["v_ref"], z["u"])
-            traj.collisions = [(float(t), "", "") for t in z["collision_times"]]
-            wall = float(z["wall_time"])
-        tracker = make_tracker(scenario)
-        for k in range(len(traj.t)):
-            tracker.update(traj.t[k], traj.pos[k])
-        return RunResult(scenario, traj, tracker.finish(), wall)
+        traj, extra = Trajectory.load(str(path))
+        return RunResult(scenario, traj, offline_phases(scenario, traj), extra["wall_time"])
     result = run_scenario(scenario, progress=progress)
     cache.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".partial.npz")
-    tr = result.trajectory
-    np.savez(
-        tmp, t=tr.t, pos=tr.pos, vel=tr.vel, v_ref=tr.v_ref, u=tr.u,
-        collision_times=np.array([c[0] for c in tr.collisions], float),
-        wall_time=result.wall_time,
-    )  # fmt: skip
+    result.trajectory.save(str(tmp), wall_time=result.wall_time)
     os.replace(tmp, path)
     return result
 

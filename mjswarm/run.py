@@ -27,7 +27,7 @@ from mjswarm import compiled, fields
 from mjswarm.config import ConfigError, Scenario
 from mjswarm.controllers import make_controller
 from mjswarm.model import build_model
-from mjswarm.phases import Phases, PhaseTracker
+from mjswarm.phases import Phases, PhaseTracker, phases_from_trajectory
 from mjswarm.simulation import ChunkObserver, SampleObserver, Simulation, Trajectory
 
 BACKENDS = compiled.BACKENDS  # ("numba", "numpy")
@@ -150,16 +150,26 @@ def make_law(scenario: Scenario, backend: str = "numba") -> compiled.KernelLaw:
     )
 
 
+def _phase_params(scenario: Scenario) -> dict[str, float]:
+    return {
+        "repulsion_radius": scenario.field.d_lim_obstacle,
+        "desired_distance": scenario.formation.desired_distance,
+        "gathering_tolerance": scenario.formation.gathering_tolerance,
+        "gathering_window": scenario.formation.gathering_window,
+        "deploy_distance": scenario.target.deploy_distance,
+        "settle_band": scenario.formation.settle_band,
+    }
+
+
 def make_tracker(scenario: Scenario) -> PhaseTracker:
-    return PhaseTracker(
-        scenario.target.position,
-        np.asarray([o.position for o in scenario.obstacles], float).reshape(-1, 2),
-        repulsion_radius=scenario.field.d_lim_obstacle,
-        desired_distance=scenario.formation.desired_distance,
-        gathering_tolerance=scenario.formation.gathering_tolerance,
-        gathering_window=scenario.formation.gathering_window,
-        deploy_distance=scenario.target.deploy_distance,
-        settle_band=scenario.formation.settle_band,
+    """The online phase tracker of ``scenario``."""
+    return PhaseTracker(_target(scenario), _obstacles(scenario), **_phase_params(scenario))
+
+
+def offline_phases(scenario: Scenario, traj: Trajectory) -> Phases:
+    """The phases of a recorded trajectory of ``scenario`` (same result as the tracker)."""
+    return phases_from_trajectory(
+        traj.t, traj.pos, _target(scenario), _obstacles(scenario), **_phase_params(scenario)
     )
 
 

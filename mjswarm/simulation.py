@@ -113,12 +113,28 @@ class Trajectory:
             self.t[:n], self.pos[:n], self.vel[:n], self.v_ref[:n], self.u[:n], self.collisions
         )
 
-    def save(self, path: str) -> None:
-        """Write the arrays to a compressed ``.npz``."""
+    def save(self, path: str, **extra: float) -> None:
+        """Write the arrays (and any ``extra`` scalars) to a compressed ``.npz``."""
         np.savez_compressed(
             path, t=self.t, pos=self.pos, vel=self.vel, v_ref=self.v_ref, u=self.u,
             collision_times=np.array([c[0] for c in self.collisions], dtype=float),
+            collision_geoms=np.array([c[1:] for c in self.collisions], dtype=str).reshape(-1, 2),
+            **extra,
         )  # fmt: skip
+
+    @classmethod
+    def load(cls, path: str) -> tuple[Trajectory, dict[str, float]]:
+        """Read a file written by :meth:`save`: the trajectory and its ``extra`` scalars."""
+        with np.load(path) as z:
+            traj = cls(z["t"], z["pos"], z["vel"], z["v_ref"], z["u"])
+            traj.collisions = [
+                (float(t), str(g1), str(g2))
+                for t, (g1, g2) in zip(z["collision_times"], z["collision_geoms"], strict=True)
+            ]
+            names = set(z.files) - {"t", "pos", "vel", "v_ref", "u", "collision_times",
+                                    "collision_geoms"}  # fmt: skip
+            extra = {name: float(z[name]) for name in names}
+        return traj, extra
 
 
 @contextlib.contextmanager

@@ -12,6 +12,7 @@ from mjswarm.scenarios import layout, with_changes
 from mjswarm.simulation import (
     ConstantForce,
     Simulation,
+    Trajectory,
     installed_callbacks,
     zero_reference,
 )
@@ -191,3 +192,15 @@ def test_same_seed_same_trajectory():
     b = _sim(RandomForce(7)).run()
     np.testing.assert_array_equal(a.pos, b.pos)
     np.testing.assert_array_equal(a.u, b.u)
+
+
+def test_trajectory_save_load_round_trip(tmp_path):
+    traj = _sim(RandomForce(3)).run()
+    traj.collisions = [(0.05, "robot0/shell", "robot1/shell")]
+    path = str(tmp_path / "t.npz")
+    traj.save(path, wall_time=1.5)
+    back, extra = Trajectory.load(path)
+    for name in ("t", "pos", "vel", "v_ref", "u"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(traj, name))
+    assert back.collisions == traj.collisions
+    assert extra == {"wall_time": 1.5}
