@@ -9,12 +9,12 @@ import sys
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # off-screen rendering; must precede importing mujoco
 
-from mjswarm.config import ConfigError
+from mjswarm.scenarios.config import ConfigError
 
 
 def _cmd_model(args: argparse.Namespace) -> int:
-    from mjswarm.model import build_model, model_xml
     from mjswarm.scenarios import layout, load_scenario
+    from mjswarm.sim.model import build_model, model_xml
 
     if args.scenario:
         scenario = load_scenario(args.scenario, args.set)
@@ -42,9 +42,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from mjswarm.model import build_model
     from mjswarm.scenarios import layout
-    from mjswarm.simulation import ConstantForce, Simulation, zero_reference
+    from mjswarm.sim.model import build_model
+    from mjswarm.sim.simulation import ConstantForce, Simulation, zero_reference
 
     scenario = layout(args.robots, 0)
     model = build_model(scenario)
@@ -69,11 +69,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_steps(args: argparse.Namespace) -> int:
-    from mjswarm.steps import format_tables, json_rows, study
+    from mjswarm.studies.steps import format_tables, json_rows, study
 
     rows = study(duration=args.duration, timestep=args.timestep, keep=args.out is not None)
     if args.out:
-        from mjswarm.figures import write_step_figures
+        from mjswarm.output.figures import write_step_figures
 
         for path in write_step_figures(rows, args.out):
             print(f"wrote {path}", file=sys.stderr)
@@ -81,7 +81,7 @@ def _cmd_steps(args: argparse.Namespace) -> int:
         print(json.dumps(json_rows(rows), indent=1, allow_nan=False))
     else:
         print(format_tables(rows))
-        from mjswarm.steps import NOTES
+        from mjswarm.studies.steps import NOTES
 
         print(NOTES)
     return 0
@@ -125,10 +125,10 @@ def _load(args: argparse.Namespace):
 def _cmd_run(args: argparse.Namespace) -> int:
     import contextlib
 
-    from mjswarm.progress import Progress
-    from mjswarm.run import format_summary, run_scenario
+    from mjswarm.output.progress import Progress
     from mjswarm.scenarios import with_changes
-    from mjswarm.simulation import SimulationError
+    from mjswarm.sim.simulation import SimulationError
+    from mjswarm.studies.run import format_summary, run_scenario
 
     base = _load(args)
     runs = [(base.controller.kind if not args.compare else None, base)]
@@ -136,7 +136,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         runs = [(label, with_changes(base, overrides)) for label, overrides in _compare(args)]
     recording = contextlib.nullcontext()
     if args.rrd or args.viewer or args.connect:
-        from mjswarm.recording import Recording
+        from mjswarm.output.recording import Recording
 
         recording = Recording(rrd=args.rrd, connect=args.connect, viewer=args.viewer)
     results = []
@@ -157,7 +157,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 if logger is not None:
                     logger.fail(e)
                 if args.out and e.partial is not None:
-                    from mjswarm.report import write_trajectory
+                    from mjswarm.output.files import write_trajectory
 
                     path = write_trajectory(e.partial, f"{args.out}/{name}_partial.npz")
                     print(f"wrote {path} (samples up to the failure)", file=sys.stderr)
@@ -167,14 +167,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
             results.append((name, result))
     for name, result in results:
         if args.out:
-            from mjswarm.report import write_run_outputs
+            from mjswarm.output.files import write_run_outputs
 
             stem = name if len(results) > 1 else None
             for path in write_run_outputs(result, args.out, stem=stem):
                 print(f"wrote {path}", file=sys.stderr)
     if args.video:
-        from mjswarm.progress import Progress as VideoProgress
-        from mjswarm.video import render_comparison, render_video
+        from mjswarm.output.progress import Progress as VideoProgress
+        from mjswarm.output.video import render_comparison, render_video
 
         with VideoProgress(f"video {args.video}", enabled=not args.quiet) as progress:
             if len(results) == 1:
@@ -282,7 +282,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_cmd_paper)
 
-    from mjswarm import recording, sweep, video
+    from mjswarm import sweep
+    from mjswarm.output import recording, video
 
     recording.register_cli(sub)
     video.register_cli(sub)

@@ -20,7 +20,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import platform
 import sys
 import time
@@ -31,12 +30,12 @@ from typing import Any
 import numpy as np
 
 from mjswarm import __version__
-from mjswarm.config import Scenario, scenario_to_dict
-from mjswarm.progress import Progress
-from mjswarm.report import write_json
-from mjswarm.run import RunResult, format_summary, offline_phases, run_scenario
+from mjswarm.output.files import atomic_path, write_json, write_text, write_trajectory
+from mjswarm.output.progress import Progress
 from mjswarm.scenarios import load_scenario
-from mjswarm.simulation import Trajectory
+from mjswarm.scenarios.config import Scenario, scenario_to_dict
+from mjswarm.sim.simulation import Trajectory
+from mjswarm.studies.run import RunResult, format_summary, offline_phases, run_scenario
 
 TABLE_III = {  # the paper's Table III
     "gathering_end": (6.31, 8.86),
@@ -106,10 +105,7 @@ def cached_run(scenario: Scenario, cache: Path, progress=None) -> RunResult:
         traj, extra = Trajectory.load(str(path))
         return RunResult(scenario, traj, offline_phases(scenario, traj), extra["wall_time"])
     result = run_scenario(scenario, progress=progress)
-    cache.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".partial.npz")
-    result.trajectory.save(str(tmp), wall_time=result.wall_time)
-    os.replace(tmp, path)
+    write_trajectory(result.trajectory, path, wall_time=result.wall_time)
     return result
 
 
@@ -137,7 +133,8 @@ class Stages:
 
 def regenerate(opts: PaperOptions) -> dict[str, Any]:
     """Run every stage and write all outputs into ``opts.out``; returns ``tables.json``."""
-    from mjswarm import figures, steps
+    from mjswarm.output import figures
+    from mjswarm.studies import steps
 
     out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -199,7 +196,7 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
         stages.begin("skipped (--no-rerun)")
     if opts.video:
         stages.begin(f"comparison.mp4 ({opts.video_width}x{opts.video_height}, {opts.fps} fps)")
-        from mjswarm.video import render_comparison
+        from mjswarm.output.video import render_comparison
 
         names = [f"{field}_{ctrl}" for field in FIELDS for ctrl in CONTROLLERS]
         grid = [(name.replace("_", " + "), results[name]) for name in names]
@@ -216,9 +213,7 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
     tables = build_tables(rows, results)
     write_json(tables, out / "tables.json")
     text = format_report(tables, results, opts, figure_paths, time.perf_counter() - stages.start)
-    tmp = out / "report.md.partial"
-    tmp.write_text(text)
-    os.replace(tmp, out / "report.md")
+    write_text(text, out / "report.md")
     stages.end()
     stages.say(f"wrote {out}/report.md in {time.perf_counter() - stages.start:.0f} s")
     return tables
@@ -226,20 +221,18 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
 
 def write_recording(results: dict[str, RunResult], path: Path) -> None:
     """All runs in one ``.rrd``, each under its own entity prefix."""
-    from mjswarm.recording import Recording
+    from mjswarm.output.recording import Recording
 
-    tmp = path.with_name(path.name + ".partial.rrd")
-    with Recording(rrd=str(tmp)) as rec:
+    with atomic_path(path) as tmp, Recording(rrd=str(tmp)) as rec:
         for name, result in results.items():
             logger = rec.run_logger(name, result.scenario)
             logger.on_chunk(result.trajectory, 0, len(result.trajectory))
             logger.finish(result)
-    os.replace(tmp, path)
 
 
 def build_tables(rows, results: dict[str, RunResult]) -> dict[str, Any]:
     """The numbers of the report (``tables.json``): one source, the library's own outputs."""
-    from mjswarm.steps import json_rows
+    from mjswarm.studies.steps import json_rows
 
     summaries = {name: r.summary() for name, r in results.items()}
     table3 = []
@@ -288,7 +281,7 @@ def _f(x, fmt=".2f") -> str:
 
 
 def _step_table(rows, title: str) -> list[str]:
-    from mjswarm.steps import _label
+    from mjswarm.studies.steps import _label
 
     lines = [
         f"**{title}**",
@@ -314,7 +307,7 @@ def _nan(x) -> str:
 
 def format_report(tables, results, opts: PaperOptions, figure_paths, wall: float) -> str:
     """The Markdown report."""
-    from mjswarm.steps import NOTES
+    from mjswarm.studies.steps import NOTES
 
     v = tables["versions"]
     paper = results["elkilany2020_pid"].scenario

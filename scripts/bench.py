@@ -21,8 +21,8 @@ import time
 import mujoco
 import numpy as np
 
-from mjswarm.model import build_model, initial_data
 from mjswarm.scenarios import layout, with_changes
+from mjswarm.sim.model import build_model, initial_data
 
 
 def _bare_us(model, steps):
@@ -34,8 +34,8 @@ def _bare_us(model, steps):
 
 
 def bench_step(quick: bool) -> None:
-    from mjswarm.compiled import available
-    from mjswarm.run import make_simulation
+    from mjswarm.robot.compiled import available
+    from mjswarm.studies.run import make_simulation
 
     backends = ("numpy", "numba") if available() else ("numpy",)
     print("closed-loop step cost (paper field + PID, friction and limits in callbacks, phase")
@@ -62,7 +62,7 @@ def bench_step(quick: bool) -> None:
 
 
 def bench_rerun(quick: bool) -> None:
-    from mjswarm.recording import bench_overhead
+    from mjswarm.output.recording import bench_overhead
     from mjswarm.scenarios import load_scenario
 
     duration = 5.0 if quick else 20.0
@@ -72,7 +72,7 @@ def bench_rerun(quick: bool) -> None:
 
 
 def bench_video(quick: bool) -> None:
-    from mjswarm.video import bench_fps
+    from mjswarm.output.video import bench_fps
 
     frames = 20 if quick else 60
     for width, height in ((640, 480), (1280, 720)):

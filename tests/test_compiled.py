@@ -1,6 +1,6 @@
 """The numba backend against the NumPy one: same trajectories, same phases, same Simulation
 semantics, same errors. The first run on a machine compiles the six control laws (cached on disk
-after that, see mjswarm.compiled)."""
+after that, see mjswarm.robot.compiled)."""
 
 import re
 import types
@@ -9,9 +9,17 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjswarm import compiled, fields
-from mjswarm.config import ConfigError
-from mjswarm.run import (
+from mjswarm.robot import compiled, fields
+from mjswarm.scenarios import load_scenario
+from mjswarm.scenarios.config import ConfigError
+from mjswarm.sim.simulation import (
+    ComposedLaw,
+    ConstantForce,
+    Simulation,
+    SimulationError,
+    installed_callbacks,
+)
+from mjswarm.studies.run import (
     check_backend,
     default_backend,
     make_law,
@@ -19,14 +27,6 @@ from mjswarm.run import (
     make_simulation,
     make_speed_controller,
     run_scenario,
-)
-from mjswarm.scenarios import load_scenario
-from mjswarm.simulation import (
-    ComposedLaw,
-    ConstantForce,
-    Simulation,
-    SimulationError,
-    installed_callbacks,
 )
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="numba is not installed")

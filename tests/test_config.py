@@ -6,8 +6,15 @@ import sys
 
 import pytest
 
-from mjswarm.config import ConfigError, Plant, Robots, Scenario, parse_override, scenario_from_dict
 from mjswarm.scenarios import layout, load_scenario
+from mjswarm.scenarios.config import (
+    ConfigError,
+    Plant,
+    Robots,
+    Scenario,
+    parse_override,
+    scenario_from_dict,
+)
 
 BAD = [
     (["robots.initial=[]"], "robots.initial must list at least 1 robot"),

@@ -1,4 +1,4 @@
-"""Tests for mjswarm.controllers against an independent integration of the robot plant.
+"""Tests for mjswarm.robot.controllers against an independent integration of the robot plant.
 
 Oracle plant (eq. 1 with Assumptions I-II): ``m dv/dt = u - c |v| v`` in 2-D, the force clipped
 to 15 N in norm and the speed to 25 m/s, integrated with semi-implicit Euler exactly as MuJoCo's
@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from mjswarm import controllers
-from mjswarm.controllers import PID, SlidingMode, make_controller, switching_value
-from mjswarm.stepinfo import step_info
+from mjswarm.analysis.stepinfo import step_info
+from mjswarm.robot import controllers
+from mjswarm.robot.controllers import PID, SlidingMode, make_controller, switching_value
 
 DT = 1e-3  # [s]
 U_MAX = 15.0  # [N] force saturation (Assumption II)

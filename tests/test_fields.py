@@ -1,4 +1,4 @@
-"""Tests for mjswarm.fields: analytic equilibria, exact derivatives, decentralisation, directions,
+"""Tests for mjswarm.robot.fields: analytic equilibria, exact derivatives, decentralisation, directions,
 the paper scenario integrated kinematically, and parameter validation."""
 
 import math
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from mjswarm import fields
+from mjswarm.robot import fields
 
 ELKILANY = dict(d_des=5.0, d_lim_target=5.0, d_lim_obstacle=5.752)
 MERHEB = dict(d_des=5.0, beta=1.0, alpha=100.0, b=1.0, c=37.66, c_obstacle=8.0)

@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjswarm.model import build_model, initial_data, model_path, model_xml
 from mjswarm.scenarios import layout
+from mjswarm.sim.model import build_model, initial_data, model_path, model_xml
 
 
 @pytest.mark.parametrize("n", [1, 3, 50])

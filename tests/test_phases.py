@@ -1,4 +1,4 @@
-"""Tests of mjswarm.phases: analytic trajectories, edge cases, online/offline cross-check."""
+"""Tests of mjswarm.analysis.phases: analytic trajectories, edge cases, online/offline cross-check."""
 
 import json
 import math
@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from mjswarm import phases as ph
+from mjswarm.analysis import phases as ph
 
 R_REP = 5.752  # [m] repulsive region of the paper scenario
 WINDOW = 0.01  # [s]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mjswarm.plant import drive_force, friction_force, limit_speed, saturate_norm
+from mjswarm.robot.plant import drive_force, friction_force, limit_speed, saturate_norm
 
 
 def test_friction_is_isotropic_quadratic():

@@ -17,13 +17,13 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from mjswarm import recording
-from mjswarm.config import scenario_to_dict
-from mjswarm.phases import phase_at, phases_from_trajectory
-from mjswarm.recording import Recording
-from mjswarm.run import RunResult, run_scenario
+from mjswarm.analysis.phases import phase_at, phases_from_trajectory
+from mjswarm.output import recording
+from mjswarm.output.recording import Recording
 from mjswarm.scenarios import layout, load_scenario, with_changes
-from mjswarm.simulation import Trajectory
+from mjswarm.scenarios.config import scenario_to_dict
+from mjswarm.sim.simulation import Trajectory
+from mjswarm.studies.run import RunResult, run_scenario
 
 NS = 1_000_000_000
 
@@ -111,7 +111,7 @@ def paper12(tmp_path_factory):
 
 
 def test_import_does_not_import_rerun():
-    code = "import sys, mjswarm.run, mjswarm.recording; print('rerun' in sys.modules)"
+    code = "import sys, mjswarm.studies.run, mjswarm.output.recording; print('rerun' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 

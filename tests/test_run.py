@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from conftest import paper_run
 
+from mjswarm.analysis.phases import phases_from_trajectory
 from mjswarm.cli import main
-from mjswarm.phases import phases_from_trajectory
-from mjswarm.run import run_scenario
 from mjswarm.scenarios import load_scenario, random_positions
-from mjswarm.simulation import SimulationError
+from mjswarm.sim.simulation import SimulationError
+from mjswarm.studies.run import run_scenario
 
 PHASES = ("gathering_end", "obstacle_start", "obstacle_end", "deployment_start", "deployment_end")
 TABLE_III = {
@@ -41,7 +41,7 @@ def test_merheb_misses_the_desired_formation():
     np.testing.assert_allclose(s["final_robot_target"], 1.44, atol=0.02)
     assert s["collisions"] == 0
     assert not s["formation"]["achieved"]
-    from mjswarm.run import format_summary
+    from mjswarm.studies.run import format_summary
 
     assert "misses the desired 5 m / 2.88 m" in format_summary(s)
 

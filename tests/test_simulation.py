@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjswarm.config import Plant
-from mjswarm.model import build_model
 from mjswarm.scenarios import layout, with_changes
-from mjswarm.simulation import (
+from mjswarm.scenarios.config import Plant
+from mjswarm.sim.model import build_model
+from mjswarm.sim.simulation import (
     ConstantForce,
     Simulation,
     Trajectory,

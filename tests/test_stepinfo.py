@@ -1,4 +1,4 @@
-"""Tests for mjswarm.stepinfo: python-control as the external reference, closed forms as oracles."""
+"""Tests for mjswarm.analysis.stepinfo: python-control as the external reference, closed forms as oracles."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import control
 import numpy as np
 import pytest
 
-from mjswarm.stepinfo import StepInfo, step_info
+from mjswarm.analysis.stepinfo import StepInfo, step_info
 
 DT = 1e-3  # [s] sample interval of the synthetic responses
 

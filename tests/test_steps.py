@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from mjswarm.cli import main
-from mjswarm.controllers import PID, SlidingMode
-from mjswarm.steps import json_rows, measure, step_response, study
+from mjswarm.robot.controllers import PID, SlidingMode
+from mjswarm.studies.steps import json_rows, measure, step_response, study
 
 
 @pytest.fixture(scope="module")

@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 from mjswarm import sweep as sw
-from mjswarm.config import ConfigError, scenario_from_dict
-from mjswarm.run import run_scenario
 from mjswarm.scenarios import load_scenario
+from mjswarm.scenarios.config import ConfigError, scenario_from_dict
+from mjswarm.studies.run import run_scenario
 
 SHORT = """\
 base = "paper"

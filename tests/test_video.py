@@ -1,4 +1,4 @@
-"""Tests of mjswarm.video: frame timing, layout and camera maths without OpenGL; rendered videos
+"""Tests of mjswarm.output.video: frame timing, layout and camera maths without OpenGL; rendered videos
 decoded back (frame count, size, content, a robot's pixel track, labelled tiles); atomic writes
 on failure; the OpenGL fallback; the ``compare`` CLI."""
 
@@ -15,10 +15,10 @@ import imageio_ffmpeg
 import numpy as np
 import pytest
 
-from mjswarm import video
-from mjswarm.model import robot_color
-from mjswarm.run import run_scenario
+from mjswarm.output import video
 from mjswarm.scenarios import load_scenario, with_changes
+from mjswarm.sim.model import robot_color
+from mjswarm.studies.run import run_scenario
 
 FPS = 30
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjswarm.config import (
+from mjswarm.scenarios.config import (
     ConfigError,
     Scenario,
     apply_overrides,

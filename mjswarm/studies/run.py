@@ -1,13 +1,13 @@
 """One swarm run of a scenario: field + controller in the MuJoCo loop, phases, summary.
 
 ``run_scenario(scenario)`` compiles the model, runs the closed loop with the online
-:class:`~mjswarm.phases.PhaseTracker` as an observer and returns a :class:`RunResult` whose
+:class:`~mjswarm.analysis.phases.PhaseTracker` as an observer and returns a :class:`RunResult` whose
 ``summary()`` is what ``mjswarm run --json`` prints (seconds and metres; ``None`` for a phase
 that never happened).
 
 Backends (``backend=`` of :func:`make_simulation` and :func:`run_scenario`): ``"numpy"`` runs the
 field, the controller and the drive limits as NumPy inside the MuJoCo callbacks; ``"numba"``
-runs the same functions compiled into one call per step (:mod:`mjswarm.compiled`; the same
+runs the same functions compiled into one call per step (:mod:`mjswarm.robot.compiled`; the same
 trajectory within 1e-9 m, several times faster). The default, :func:`default_backend`, is
 ``"numba"`` when numba imports and ``"numpy"`` otherwise.
 """
@@ -23,12 +23,12 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from mjswarm import compiled, fields
-from mjswarm.config import ConfigError, Scenario
-from mjswarm.controllers import make_controller
-from mjswarm.model import build_model
-from mjswarm.phases import Phases, PhaseTracker, phases_from_trajectory
-from mjswarm.simulation import ChunkObserver, SampleObserver, Simulation, Trajectory
+from mjswarm.analysis.phases import Phases, PhaseTracker, phases_from_trajectory
+from mjswarm.robot import compiled, fields
+from mjswarm.robot.controllers import make_controller
+from mjswarm.scenarios.config import ConfigError, Scenario
+from mjswarm.sim.model import build_model
+from mjswarm.sim.simulation import ChunkObserver, SampleObserver, Simulation, Trajectory
 
 BACKENDS = compiled.BACKENDS  # ("numba", "numpy")
 

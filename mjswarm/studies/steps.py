@@ -2,8 +2,8 @@
 
 One robot in the MuJoCo model, at rest, gets ``v_ref`` stepped from 0 to ``step`` [m/s] along
 one axis at t = 0; the speed controller runs inside ``mjcb_control`` through the same
-:class:`~mjswarm.simulation.Simulation` as the swarm (friction in ``mjcb_passive``, 15 N
-saturation, 25 m/s limit). The metrics are MATLAB ``stepinfo``'s (:mod:`mjswarm.stepinfo`) with
+:class:`~mjswarm.sim.simulation.Simulation` as the swarm (friction in ``mjcb_passive``, 15 N
+saturation, 25 m/s limit). The metrics are MATLAB ``stepinfo``'s (:mod:`mjswarm.analysis.stepinfo`) with
 ``reference = step``, so a steady-state error outside the 2 % band gives NaN as the paper prints.
 
 Table I cannot be reproduced with the stated plant ``c = 0.01``: the PI (2, 5) row overshoots
@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm.config import Plant, Robots, Scenario
-from mjswarm.controllers import PID, SlidingMode
-from mjswarm.model import build_model
-from mjswarm.simulation import Simulation
-from mjswarm.stepinfo import step_info
+from mjswarm.analysis.stepinfo import step_info
+from mjswarm.robot.controllers import PID, SlidingMode
+from mjswarm.scenarios.config import Plant, Robots, Scenario
+from mjswarm.sim.model import build_model
+from mjswarm.sim.simulation import Simulation
 
 TABLE_I_FRICTIONS = (0.01, 1.0)  # the stated plant, and the one that matches Table I
 

@@ -4,9 +4,9 @@
 * ``mjcb_control`` is each robot's on-board loop: it reads the robot's own position and velocity,
   asks the reference source (a potential field, or a fixed step) for ``v_ref`` and its time
   derivative, runs the speed controller and writes the drive force (saturated, speed-limited:
-  :func:`mjswarm.plant.drive_force`) into ``ctrl``. That loop is a *control law*: either composed
+  :func:`mjswarm.robot.plant.drive_force`) into ``ctrl``. That loop is a *control law*: either composed
   here from a reference source and a controller object (any Python objects; the NumPy backend),
-  or given whole, e.g. the compiled :class:`mjswarm.compiled.KernelLaw` (the numba backend).
+  or given whole, e.g. the compiled :class:`mjswarm.robot.compiled.KernelLaw` (the numba backend).
 
 MuJoCo calls both callbacks from ``mj_forward`` too, so the controller is a pure function of
 (state, inputs); its new state is committed only when ``data.time`` has moved on, which makes a
@@ -29,9 +29,9 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from mjswarm.config import Plant
-from mjswarm.model import initial_data
-from mjswarm.plant import drive_force, friction_force
+from mjswarm.robot.plant import drive_force, friction_force
+from mjswarm.scenarios.config import Plant
+from mjswarm.sim.model import initial_data
 
 DIVERGENCE_LIMIT = 1e6  # [m], [m/s]: a robot farther or faster than this has diverged
 _BAD_STATE = [  # MuJoCo warnings after which it silently resets state or zeroes controls
@@ -173,7 +173,7 @@ def zero_reference(t: float, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarr
 
 class ComposedLaw:
     """The control law of a reference source, a speed controller and the plant's drive limits
-    (:func:`mjswarm.plant.drive_force`) and friction, all plain Python / NumPy."""
+    (:func:`mjswarm.robot.plant.drive_force`) and friction, all plain Python / NumPy."""
 
     backend = "numpy"
 
@@ -200,12 +200,12 @@ class Simulation:
     """One closed-loop run of a compiled swarm model.
 
     Args:
-        model: compiled model from :func:`mjswarm.model.build_model`.
+        model: compiled model from :func:`mjswarm.sim.model.build_model`.
         plant: the robots' plant parameters (friction, limits, mass).
         reference: the reference source (field or step), called inside ``mjcb_control``.
         controller: the speed controller.
         law: instead of ``reference`` and ``controller``, the whole control law (e.g. the
-            compiled :class:`mjswarm.compiled.KernelLaw` of :func:`mjswarm.run.make_simulation`
+            compiled :class:`mjswarm.robot.compiled.KernelLaw` of :func:`mjswarm.studies.run.make_simulation`
             with ``backend="numba"``), which also gives the passive callback its friction.
         duration: simulated time [s]; must be a whole number of ``model.opt.timestep``.
         observers: objects with ``update(t, pos)`` fed every sample (e.g. the phase tracker).

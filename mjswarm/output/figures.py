@@ -20,8 +20,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjswarm.controllers import SlidingMode, switching_value  # noqa: E402
-from mjswarm.model import robot_color  # noqa: E402
+from mjswarm.output.files import atomic_path  # noqa: E402
+from mjswarm.robot.controllers import SlidingMode, switching_value  # noqa: E402
+from mjswarm.sim.model import robot_color  # noqa: E402
 
 PHASE_SHADES = {  # (start key, end key, colour, label)
     "gathering": (None, "gathering_end", "#9ecae1", "gathering"),
@@ -31,12 +32,11 @@ PHASE_SHADES = {  # (start key, end key, colour, label)
 
 
 def _save(fig, path: str | os.PathLike) -> str:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".partial.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    finally:
+        plt.close(fig)
     return str(path)
 
 
@@ -44,7 +44,7 @@ def _save(fig, path: str | os.PathLike) -> str:
 
 
 def _row_label(row) -> str:
-    from mjswarm.steps import _label
+    from mjswarm.studies.steps import _label
 
     return _label(row)
 
@@ -66,7 +66,7 @@ def plot_step_responses(rows, path, *, title: str) -> str:
 
 def plot_phase_portraits(path, *, duration: float = 3.0, timestep: float = 0.001) -> str:
     """Fig. 2: S against dS/dt for sign switching on (a) S1 and (b) S2 (chattering visible)."""
-    from mjswarm.steps import step_response
+    from mjswarm.studies.steps import step_response
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     for ax, surface in zip(axes, (1, 2), strict=True):

@@ -1,7 +1,7 @@
 """Videos of swarm runs: a kinematic replay of recorded trajectories through MuJoCo's renderer.
 
 Nothing is simulated here. For frame ``k`` the robots' positions at simulation time
-``t_k = k / fps`` are interpolated linearly from the :class:`~mjswarm.simulation.Trajectory`,
+``t_k = k / fps`` are interpolated linearly from the :class:`~mjswarm.sim.simulation.Trajectory`,
 written into ``qpos`` (robot ``i`` owns ``qpos[2i:2i+2]``, its world x, y), ``mj_forward`` places
 the bodies (with MuJoCo's global callbacks lifted, so no controller runs during the replay) and
 ``mujoco.Renderer`` draws the frame. A run of duration ``D`` gives ``floor(D * fps) + 1`` frames,
@@ -11,7 +11,7 @@ one more).
 What is drawn, besides the model (floor, robots, obstacle posts and their repulsive regions of
 radius ``field.d_lim_obstacle``, the target pad):
 
-* a disc under each robot in its colour (:func:`mjswarm.model.robot_color`), at least a few
+* a disc under each robot in its colour (:func:`mjswarm.sim.model.robot_color`), at least a few
   pixels wide whatever the zoom, and a fading trail of its last ``TRAIL_SECONDS`` of motion
   (line segments whose alpha falls linearly with age);
 * the desired formation on the floor: the circle of radius ``target.deploy_distance`` around the
@@ -20,7 +20,7 @@ radius ``field.d_lim_obstacle``, the target pad):
   paper fixes no orientation for the triangle; we turn it so that a vertex points at robot 0's
   final position;
 * an outline of every repulsive region, and a text overlay (Pillow): time, phase name
-  (:data:`mjswarm.phases.PHASE_NAMES`), field and controller; in comparisons also the tile label.
+  (:data:`mjswarm.analysis.phases.PHASE_NAMES`), field and controller; in comparisons also the tile label.
 
 Cameras (``camera=``): ``"top"`` (default) looks straight down and follows the swarm's bounding
 box, smoothed forward and backward in time (no lag) and then widened wherever a robot would
@@ -72,7 +72,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:  # heavy imports stay lazy: the CLI imports this module to build its parser
     import numpy as np
 
-    from mjswarm.run import RunResult
+    from mjswarm.studies.run import RunResult
 
 __all__ = [
     "CAMERAS",
@@ -436,7 +436,7 @@ def _normalise_lighting(model) -> None:
 
     The arena's headlight (ambient 0.5, diffuse 0.4) and sun (diffuse 0.7) sum to 1.6, which
     saturates the robots' colours towards cyan, pink and yellow; scaled down, a robot's disc
-    shows :func:`mjswarm.model.robot_color`. (The textured floor looks the same either way.)"""
+    shows :func:`mjswarm.sim.model.robot_color`. (The textured floor looks the same either way.)"""
     import numpy as np
 
     hl = model.vis.headlight
@@ -470,8 +470,8 @@ class _RunFrames:
         import mujoco
         import numpy as np
 
-        from mjswarm.model import build_model, robot_color
-        from mjswarm.phases import PHASE_NAMES, phase_at
+        from mjswarm.analysis.phases import PHASE_NAMES, phase_at
+        from mjswarm.sim.model import build_model, robot_color
 
         s, tr = result.scenario, result.trajectory
         self.scenario, self.width, self.height = s, width, height
@@ -543,7 +543,7 @@ class _RunFrames:
         import mujoco
         import numpy as np
 
-        from mjswarm.simulation import installed_callbacks
+        from mjswarm.sim.simulation import installed_callbacks
 
         self.data.qpos[:] = self.pos[k].ravel()
         self.data.qvel[:] = 0.0
@@ -860,14 +860,14 @@ def render_video(
     """Render one run into an mp4 (H.264).
 
     Args:
-        result: A finished run (:func:`mjswarm.run.run_scenario`).
+        result: A finished run (:func:`mjswarm.studies.run.run_scenario`).
         path: Output file; written atomically (see the module docstring).
         width: Frame width [px], a multiple of 16, at most ``MAX_WIDTH``.
         height: Frame height [px], a multiple of 16, at most ``MAX_HEIGHT``.
         fps: Frames per simulated second; frame ``k`` shows ``t = k / fps``.
         camera: ``"top"`` (following, default), ``"perspective"`` (following) or ``"fixed"``.
         progress: Optional ``progress(fraction, note)``; the note gives frames done and
-            frames per second (``mjswarm.progress.Progress`` adds elapsed time and ETA).
+            frames per second (``mjswarm.output.progress.Progress`` adds elapsed time and ETA).
         label: Optional title drawn at the top-left.
         antialias: Multisample anti-aliasing (2-3x slower on llvmpipe).
 
@@ -939,8 +939,8 @@ def bench_fps(width: int, height: int, n_frames: int = 90, *, camera: str = "top
     """Frames per second of the whole video pipeline (replay, render, overlay, H.264 encode and
     the decode check) for the paper scenario at ``width x height``, 30 fps; the short run that
     provides the trajectory is not timed."""
-    from mjswarm.run import run_scenario
     from mjswarm.scenarios import load_scenario, with_changes
+    from mjswarm.studies.run import run_scenario
 
     duration = math.ceil(max(n_frames - 1, 1) / 30 * 1000) / 1000
     result = run_scenario(with_changes(load_scenario("paper"), [f"duration={duration}"]))
@@ -964,7 +964,7 @@ def parse_runs(spec: str) -> list[tuple[str, str]]:
     Raises:
         ValueError: One line naming the bad item and the allowed values.
     """
-    from mjswarm.config import CONTROLLER_KINDS, FIELD_KINDS
+    from mjswarm.scenarios.config import CONTROLLER_KINDS, FIELD_KINDS
 
     allowed = (
         f"FIELD/CONTROLLER with FIELD in {{{', '.join(FIELD_KINDS)}}} and CONTROLLER in "
@@ -986,9 +986,9 @@ def parse_runs(spec: str) -> list[tuple[str, str]]:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")  # before the lazy imports below load mujoco
-    from mjswarm.progress import Progress
-    from mjswarm.run import run_scenario
+    from mjswarm.output.progress import Progress
     from mjswarm.scenarios import load_scenario
+    from mjswarm.studies.run import run_scenario
 
     pairs = parse_runs(args.runs)
     _check_options(args.width, args.height, args.fps, args.camera)

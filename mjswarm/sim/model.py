@@ -17,7 +17,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mjswarm.config import Scenario
+from mjswarm.scenarios.config import Scenario
 
 KEYFRAME = "initial"
 
@@ -29,7 +29,7 @@ def model_path(name: str) -> str:
     try:
         return str(resources.files("mjswarm.models").joinpath(name))
     except ModuleNotFoundError:
-        return str(Path(__file__).resolve().parent.parent / "models" / name)
+        return str(Path(__file__).resolve().parents[2] / "models" / name)
 
 
 def robot_color(i: int, n: int) -> tuple[float, float, float, float]:
@@ -82,7 +82,7 @@ def build_model(scenario: Scenario) -> mujoco.MjModel:
 
 def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
     """``spec.compile()`` with MuJoCo's global callbacks lifted for its duration."""
-    from mjswarm.simulation import installed_callbacks
+    from mjswarm.sim.simulation import installed_callbacks
 
     with installed_callbacks(None, None):
         return spec.compile()

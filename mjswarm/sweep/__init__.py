@@ -21,7 +21,7 @@ Sweep file (TOML, strict: an unknown key or a bad value is a one-line :class:`Co
     count = 100               # number of draws (every random entry must have the same count)
     min_separation = 1.0      # [m] (robot positions only, default 1.0)
 
-Keys are checked against the scenario schema (:class:`mjswarm.config.Scenario`) when the file is
+Keys are checked against the scenario schema (:class:`mjswarm.scenarios.config.Scenario`) when the file is
 loaded; values are checked per run: a run whose scenario fails validation, or whose simulation
 diverges, is recorded as ``failed`` with the error text and the sweep goes on. ``seed`` is not a
 sweepable key: it is the per-run seed.
@@ -107,7 +107,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from mjswarm.config import ConfigError, Scenario
+from mjswarm.scenarios.config import ConfigError, Scenario
 
 PAPER_SWEEP = """\
 # The paper scenario (80 s at dt = 1 ms) from 100 random starts, with PID and with SMC:
@@ -608,7 +608,7 @@ def _random_spec(key: str, spec: Any, where: str) -> RandomSpec:
 
 def scenario_data(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     """The scenario dict of a run: ``base`` with the dotted-key ``overrides`` set (test hooks
-    left out); validate it with :func:`mjswarm.config.scenario_from_dict`."""
+    left out); validate it with :func:`mjswarm.scenarios.config.scenario_from_dict`."""
     data = copy.deepcopy(base)
     for key, value in overrides.items():
         if key.startswith("_test."):
@@ -625,7 +625,7 @@ def scenario_data(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, 
 
 def check_runs(sweep: Sweep, runs: Iterable[Run]) -> dict[str, str]:
     """Validate every run's scenario without simulating it: ``{run id: error}`` of the bad ones."""
-    from mjswarm.config import scenario_from_dict
+    from mjswarm.scenarios.config import scenario_from_dict
 
     bad = {}
     for run in runs:
@@ -761,8 +761,8 @@ def execute_run(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, An
         try:
             import mujoco
 
-            from mjswarm.config import scenario_from_dict
-            from mjswarm.run import run_scenario
+            from mjswarm.scenarios.config import scenario_from_dict
+            from mjswarm.studies.run import run_scenario
 
             _test_hook(overrides)
             scenario = scenario_from_dict(scenario_data(base, overrides))
@@ -993,8 +993,8 @@ def _compile_kernels(sweep: Sweep, todo: list[Run]) -> None:
     """Compile (or load from the disk cache) the numba law of every field/controller kind the
     runs use, once, in this process: otherwise each new worker would compile the same kernels at
     the same time on a cold cache. Invalid runs are left for the workers to report."""
-    from mjswarm.config import scenario_from_dict
-    from mjswarm.run import default_backend, make_law
+    from mjswarm.scenarios.config import scenario_from_dict
+    from mjswarm.studies.run import default_backend, make_law
 
     if default_backend() != "numba":
         return
@@ -1035,7 +1035,7 @@ def run_sweep(
         KeyboardInterrupt: Ctrl-C (:class:`SweepInterrupted` for SIGTERM); the rows committed so
             far stay, and running the sweep again resumes it.
     """
-    from mjswarm.progress import Progress
+    from mjswarm.output.progress import Progress
 
     if workers is not None and workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
@@ -1118,7 +1118,7 @@ def _single_thread_env() -> Iterator[None]:
 def _worker_main(conn) -> None:
     """A local worker: one run at a time from the parent's pipe, one thread, no rendering."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    import mjswarm.run  # noqa: F401  (pay the imports before reporting ready)
+    import mjswarm.studies.run  # noqa: F401  (pay the imports before reporting ready)
 
     try:
         conn.send(("ready", os.getpid()))

@@ -74,7 +74,7 @@ class Plant:
     friction: float = 0.01  # c [N s^2/m^2]; k = c |v| (Assumption I: k = |v|/100)
     max_force: float = 15.0  # [N], norm of the 2-D force (Assumption II)
     max_speed: float = 25.0  # [m/s] (Assumption II)
-    speed_limit: bool = True  # enforce max_speed (see mjswarm.plant.limit_speed)
+    speed_limit: bool = True  # enforce max_speed (see mjswarm.robot.plant.limit_speed)
     radius: float = 0.2  # [m] collision sphere of a robot
 
     def __post_init__(self) -> None:
@@ -224,7 +224,10 @@ class Scenario:
             raise ConfigError(f"seed must be an integer, got {self.seed!r}")
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
         _check_geometry(self)
-        from mjswarm.run import make_field, make_speed_controller  # validates their parameters
+        from mjswarm.studies.run import (  # validates their parameters
+            make_field,
+            make_speed_controller,
+        )
 
         make_field(self)
         make_speed_controller(self)
@@ -368,21 +371,34 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key, value
 
 
-def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
-    """Apply dotted-key overrides to a scenario dict (a new dict is returned)."""
+def set_values(data: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
+    """A copy of the scenario dict ``data`` with dotted keys set (``{"controller.kp": 8}``).
+
+    A ``SECTION.kind`` key that changes a section's kind starts that section afresh from the new
+    kind's defaults (its other keys belong to the old kind); kinds are set before every other
+    key, so ``controller.omega=2`` counts whichever order it is given in with ``controller.kind``.
+    """
     import copy
 
     out = copy.deepcopy(data)
-    for text in overrides:
-        key, value = parse_override(text)
+    kinds = [(k, v) for k, v in values.items() if k.endswith(".kind")]
+    others = [(k, v) for k, v in values.items() if not k.endswith(".kind")]
+    for key, value in kinds + others:
         parts = key.split(".")
         node = out
         for part in parts[:-1]:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
                 raise ConfigError(f"override {key!r}: {part!r} is not a section")
-        node[parts[-1]] = value
+        if parts[-1] == "kind" and node.get("kind", value) != value:
+            node.clear()
+        node[parts[-1]] = copy.deepcopy(value)
     return out
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``key=value`` override strings to a scenario dict (a new dict is returned)."""
+    return set_values(data, dict(parse_override(text) for text in overrides))
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:

@@ -12,7 +12,7 @@ recording and one timeline for comparison::
 
 Timelines: ``sim_time`` (duration [s], the sample time ``t_k = k dt``) and ``step`` (sample index
 ``k``). Entities under ``runs/<name>/`` (units SI; ``N`` robots, ``P = N (N-1) / 2`` pairs in
-``np.triu_indices(N, 1)`` order, as in :mod:`mjswarm.phases`):
+``np.triu_indices(N, 1)`` order, as in :mod:`mjswarm.analysis.phases`):
 
 * ``arena/robots`` Points2D, ``N`` per row: positions [m] (static colours, labels, radii).
 * ``arena/paths`` LineStrips2D, ``N`` per row: the path segment from the previous logged sample;
@@ -29,7 +29,7 @@ Timelines: ``sim_time`` (duration [s], the sample time ``t_k = k dt``) and ``ste
   (``N``), ``distance/robot_obstacle`` (``N``, nearest obstacle), ``distance/robot_robot`` (``P``),
   each with a reference line child: ``.../deploy_distance``, ``.../repulsive_radius``,
   ``.../desired``; all distances are ``sqrt(dx*dx + dy*dy)`` in float64.
-* ``phase`` Scalars (labels of :func:`mjswarm.phases.phase_at`: 0 gathering, 1 formation travel,
+* ``phase`` Scalars (labels of :func:`mjswarm.analysis.phases.phase_at`: 0 gathering, 1 formation travel,
   2 obstacle avoidance, 3 deployment, 4 deployed) and ``phase_name`` StateChange (their names).
 * ``events`` TextLog: every phase change (``"<kind>: <detail>"`` from ``Phases.events``) and
   every collision onset (level WARN, ``"collision: <geom> - <geom>"``).
@@ -47,8 +47,8 @@ paper's 1 ms), which keeps an 80 s paper run at about 4 MB (``every=1``, every s
 40 MB). Events keep their exact times; the phase series also has the samples on either side of
 each change, so its steps are exact.
 
-rerun is imported only by the functions here that need it: ``import mjswarm.recording`` (and
-``import mjswarm.run``) does not import it.
+rerun is imported only by the functions here that need it: ``import mjswarm.output.recording`` (and
+``import mjswarm.studies.run``) does not import it.
 """
 
 from __future__ import annotations
@@ -74,9 +74,9 @@ if TYPE_CHECKING:
 
     import rerun.blueprint as rrb
 
-    from mjswarm.config import Scenario
-    from mjswarm.run import RunResult
-    from mjswarm.simulation import Trajectory
+    from mjswarm.scenarios.config import Scenario
+    from mjswarm.sim.simulation import Trajectory
+    from mjswarm.studies.run import RunResult
 
 __all__ = [
     "DEFAULT_INTERVAL",
@@ -385,7 +385,7 @@ def _triangle(center: np.ndarray, side: float, toward: np.ndarray) -> np.ndarray
 class RunLogger:
     """Logs one run under ``runs/<name>`` (see the module docstring for the entities).
 
-    A chunk observer of :func:`mjswarm.run.run_scenario`: pass it as ``chunk_observers=[logger]``
+    A chunk observer of :func:`mjswarm.studies.run.run_scenario`: pass it as ``chunk_observers=[logger]``
     and call :meth:`finish` with the result. ``finish`` alone logs a finished run too.
     """
 
@@ -625,8 +625,8 @@ class RunLogger:
     def finish(self, result: RunResult) -> None:
         """Log what needs the whole run: the phase series, the phase events, the summary. Logs
         any samples not streamed yet first (so ``finish`` alone records a finished run)."""
-        from mjswarm.phases import PHASE_NAMES, phase_at
-        from mjswarm.run import format_summary
+        from mjswarm.analysis.phases import PHASE_NAMES, phase_at
+        from mjswarm.studies.run import format_summary
 
         if self._finished:
             raise RuntimeError(f"run {self.name!r} is already finished")
@@ -680,8 +680,8 @@ class RunLogger:
 
 
 def _scenario_markdown(name: str, s: Scenario) -> str:
-    from mjswarm.config import scenario_to_dict
-    from mjswarm.run import controller_params
+    from mjswarm.scenarios.config import scenario_to_dict
+    from mjswarm.studies.run import controller_params
 
     gains = ", ".join(f"{k} = {v}" for k, v in controller_params(s).items())
     data = json.dumps(scenario_to_dict(s), indent=1)  # inf becomes Infinity (Python's json)
@@ -828,7 +828,7 @@ def bench_overhead(scenario: Scenario, *, repeat: int = 1, every: int | None = N
     ``finish`` and closing the file). ``scripts/bench.py`` reports it; aim <= 1.2."""
     import tempfile
 
-    from mjswarm.run import run_scenario
+    from mjswarm.studies.run import run_scenario
 
     def best(fn) -> float:
         times = []

@@ -1,7 +1,7 @@
 """The compiled backend: the hot path's own source, compiled with numba into one call per step.
 
 The robots' on-board loop is written once, as the plain NumPy functions of
-:mod:`mjswarm.fields`, :mod:`mjswarm.controllers` and :mod:`mjswarm.plant`. This module composes
+:mod:`mjswarm.robot.fields`, :mod:`mjswarm.robot.controllers` and :mod:`mjswarm.robot.plant`. This module composes
 them into one *control law* per scenario kind and compiles it without copying any equation:
 
     v_ref, dv_ref = field(pos, vel, target, obstacles, *field_params)     eqs. 2-12
@@ -9,10 +9,10 @@ them into one *control law* per scenario kind and compiles it without copying an
     u, state'     = controller_step(state, vel, v_ref, dv_ref, dt, ...)   eq. 13 or eqs. 14-21
     u             = drive_force(u, vel, ...)                              Assumption II
 
-``field`` is :func:`~mjswarm.fields.elkilany2020`, :func:`~mjswarm.fields.merheb2018` or
-:func:`~mjswarm.fields.merheb2018_printed` and ``controller_step`` is :func:`pid_step` (around
-:func:`~mjswarm.controllers.pid_force`) or :func:`smc_step` (around
-:func:`~mjswarm.controllers.smc_force`): 3 x 2 laws from the one source of :func:`control_law`.
+``field`` is :func:`~mjswarm.robot.fields.elkilany2020`, :func:`~mjswarm.robot.fields.merheb2018` or
+:func:`~mjswarm.robot.fields.merheb2018_printed` and ``controller_step`` is :func:`pid_step` (around
+:func:`~mjswarm.robot.controllers.pid_force`) or :func:`smc_step` (around
+:func:`~mjswarm.robot.controllers.smc_force`): 3 x 2 laws from the one source of :func:`control_law`.
 
 How a function is compiled (:func:`twin`): its code object is rebuilt with
 ``types.FunctionType(f.__code__, new_globals)``, where ``new_globals`` is a copy of its module's
@@ -47,11 +47,11 @@ from typing import Any
 
 import numpy as np
 
-from mjswarm import controllers, fields, plant
-from mjswarm.config import Plant
-from mjswarm.controllers import pid_force, smc_force
-from mjswarm.fields import clip_speed
-from mjswarm.plant import drive_force, friction_force
+from mjswarm.robot import controllers, fields, plant
+from mjswarm.robot.controllers import pid_force, smc_force
+from mjswarm.robot.fields import clip_speed
+from mjswarm.robot.plant import drive_force, friction_force
+from mjswarm.scenarios.config import Plant
 
 __all__ = [
     "BACKENDS",
@@ -81,7 +81,7 @@ def field_kernel(field: fields.Elkilany2020 | fields.Merheb2018) -> tuple[Callab
     ``function(pos, vel, target, obstacles, *params)`` is ``(v_ref, dv_ref)``.
 
     Raises:
-        TypeError: ``field`` is not one of the fields of :mod:`mjswarm.fields`.
+        TypeError: ``field`` is not one of the fields of :mod:`mjswarm.robot.fields`.
     """
     if isinstance(field, fields.Elkilany2020):
         params = (field.d_des, field.d_lim_target, field.d_lim_obstacle, field.sensing_range)
@@ -106,8 +106,8 @@ def controller_kernel(
     dv_ref, dt)`` without the input checks.
 
     Raises:
-        TypeError: ``controller`` is not a :class:`~mjswarm.controllers.PID` or
-            :class:`~mjswarm.controllers.SlidingMode`.
+        TypeError: ``controller`` is not a :class:`~mjswarm.robot.controllers.PID` or
+            :class:`~mjswarm.robot.controllers.SlidingMode`.
     """
     c = controller
     if isinstance(c, controllers.PID):
@@ -294,13 +294,13 @@ def twin(f: types.FunctionType) -> Callable:
 
 class KernelLaw:
     """A scenario's on-board loop as one call per control step (a ``ControlLaw`` of
-    :class:`mjswarm.simulation.Simulation`).
+    :class:`mjswarm.sim.simulation.Simulation`).
 
     Args:
-        field: a validated :class:`~mjswarm.fields.Elkilany2020` or
-            :class:`~mjswarm.fields.Merheb2018`.
-        controller: a validated :class:`~mjswarm.controllers.PID` or
-            :class:`~mjswarm.controllers.SlidingMode`.
+        field: a validated :class:`~mjswarm.robot.fields.Elkilany2020` or
+            :class:`~mjswarm.robot.fields.Merheb2018`.
+        controller: a validated :class:`~mjswarm.robot.controllers.PID` or
+            :class:`~mjswarm.robot.controllers.SlidingMode`.
         plant: the robots' plant (friction, limits, mass).
         target: (2,) target position [m]; obstacles: (M, 2) obstacle positions [m].
         backend: ``"numba"`` compiles the law and the friction (and compiles them now, or loads

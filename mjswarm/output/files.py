@@ -1,0 +1,62 @@
+"""Files written for one run (``mjswarm run --out DIR``) and the one way every output is written.
+
+Every file goes through :func:`atomic_path`: written under a temporary name beside its final
+name and renamed when complete, so a failure never leaves a half-written file under its final
+name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """A temporary path beside ``path`` (``NAME.partial.SUFFIX``, so writers that go by the
+    suffix still see it) that is renamed onto ``path`` when the block succeeds and removed when
+    it raises. Missing parent folders are created."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.stem}.partial{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_text(text: str, path: str | os.PathLike) -> str:
+    """Write ``text`` to ``path`` atomically; returns the path."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return str(path)
+
+
+def write_json(obj, path: str | os.PathLike) -> str:
+    """Write ``obj`` as indented JSON (no NaN) to ``path`` atomically; returns the path."""
+    return write_text(json.dumps(obj, indent=1, allow_nan=False) + "\n", path)
+
+
+def write_trajectory(traj, path: str | os.PathLike, **extra: float) -> str:
+    """Write a trajectory (and ``extra`` scalars) as ``.npz`` atomically; returns the path."""
+    with atomic_path(path) as tmp:
+        traj.save(str(tmp), **extra)
+    return str(path)
+
+
+def write_run_outputs(result, out_dir: str | os.PathLike, *, stem: str | None = None) -> list[str]:
+    """``trajectory.npz``, ``summary.json`` and ``fig_run.png`` (Figs. 4/5 layout) in
+    ``out_dir`` (names prefixed with ``stem_`` when given)."""
+    from mjswarm.output.figures import plot_run
+
+    out = Path(out_dir)
+    prefix = f"{stem}_" if stem else ""
+    return [
+        write_trajectory(result.trajectory, out / f"{prefix}trajectory.npz"),
+        write_json(result.summary(), out / f"{prefix}summary.json"),
+        plot_run(result, out / f"{prefix}fig_run.png"),
+    ]
