@@ -1,0 +1,46 @@
+"""The one palette of mjswarm: the model's geoms, the figures, the rerun recording and the videos
+all colour robot ``i`` and the markers from here, so a robot looks the same everywhere.
+
+Robots cycle through tab10 without its red and grey, which mark obstacles and references.
+Colours are RGB bytes; :func:`rgba` gives MuJoCo's floats in [0, 1].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+ROBOTS = np.array(
+    [
+        [31, 119, 180],
+        [255, 127, 14],
+        [44, 160, 44],
+        [148, 103, 189],
+        [23, 190, 207],
+        [227, 119, 194],
+        [188, 189, 34],
+        [140, 86, 75],
+    ],
+    dtype=np.uint8,
+)
+TARGET = (230, 180, 30)  # the target marker and its deploy circle
+OBSTACLE = (200, 50, 50)  # obstacle posts
+REGION = (200, 50, 50, 110)  # obstacles' repulsive regions (RGBA, translucent)
+REFERENCE = (150, 150, 150)  # reference lines: desired distances, v_ref
+FORMATION = (120, 120, 120)  # the desired formation's outline
+
+
+def robot_rgb(i: int) -> tuple[int, int, int]:
+    """RGB bytes of robot ``i`` (any ``i >= 0``; the palette repeats every 8 robots)."""
+    r, g, b = ROBOTS[i % len(ROBOTS)]
+    return int(r), int(g), int(b)
+
+
+def robot_rgbs(n: int) -> np.ndarray:
+    """RGB bytes of robots ``0..n-1`` as an ``(n, 3)`` uint8 array (for batched drawing)."""
+    return ROBOTS[np.arange(n) % len(ROBOTS)]
+
+
+def rgba(color, alpha: float = 1.0) -> tuple[float, float, float, float]:
+    """RGB(A) bytes as MuJoCo/matplotlib floats in [0, 1]; ``alpha`` unless ``color`` has one."""
+    c = [x / 255.0 for x in color]
+    return (c[0], c[1], c[2], c[3] if len(c) > 3 else alpha)
