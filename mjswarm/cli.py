@@ -7,9 +7,7 @@ import json
 import os
 import sys
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # off-screen rendering; must precede importing mujoco
-
-from mjswarm.scenarios.config import ConfigError
+from mjswarm.scenarios.config import ConfigError  # importing mjswarm set MUJOCO_GL (see there)
 
 
 def _cmd_model(args: argparse.Namespace) -> int:
@@ -111,6 +109,12 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_view(args: argparse.Namespace) -> int:
+    from mjswarm.output.recording import view
+
+    return view(args.path)
+
+
 def _load(args: argparse.Namespace):
     from mjswarm.scenarios import load_scenario
 
@@ -192,7 +196,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     """``--compare pid,smc`` or ``--compare elkilany2020/pid,merheb2018/smc``."""
-    fields, controllers = ("elkilany2020", "merheb2018"), ("pid", "smc")
+    from mjswarm.robot import kinds
+
+    fields, controllers = kinds.names("field"), kinds.names("controller")
     out = []
     for item in args.compare.split(","):
         item = item.strip()
@@ -214,12 +220,140 @@ def _compare(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     return out
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from mjswarm.output.progress import Progress
+    from mjswarm.output.video import (
+        check_options,
+        check_path,
+        grid_layout,
+        parse_runs,
+        render_comparison,
+    )
+    from mjswarm.scenarios import load_scenario
+    from mjswarm.studies.run import run_scenario
+
+    pairs = parse_runs(args.runs)
+    check_options(args.width, args.height, args.fps, args.camera)
+    path = check_path(args.out)
+    grid_layout(len(pairs), args.width, args.height)
+    scenarios = [
+        load_scenario(args.scenario, [*args.set, f"field.kind={f}", f"controller.kind={c}"])
+        for f, c in pairs
+    ]  # all validated before the first run starts
+    runs = []
+    for (f, c), scenario in zip(pairs, scenarios, strict=True):
+        with Progress(f"run {scenario.name} {f}/{c}", enabled=not args.quiet) as progress:
+            runs.append((f"{f} / {c}", run_scenario(scenario, progress=progress)))
+    label = f"video {os.path.basename(path)} {args.width}x{args.height} @ {args.fps:g} fps"
+    with Progress(label, enabled=not args.quiet) as progress:
+        render_comparison(
+            runs,
+            path,
+            width=args.width,
+            height=args.height,
+            fps=args.fps,
+            camera=args.camera,
+            progress=progress,
+            antialias=args.antialias,
+        )
+    print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """Returns the exit status (130 / 143 when interrupted by SIGINT / SIGTERM)."""
+    import signal
+    from pathlib import Path
+
+    from mjswarm.sweep import default_db_path, format_dry_run, load_sweep, run_sweep
+
+    if args.workers is not None and args.scheduler:
+        raise ValueError("--workers is for local processes: give --workers or --scheduler")
+    sweep = load_sweep(args.file)
+    db_path = Path(args.db) if args.db else default_db_path(sweep)
+    if args.dry_run:
+        print(format_dry_run(sweep, db_path, sample=args.sample))
+        return 0
+    if args.report or args.export:
+        return _sweep_report(args, sweep, db_path)
+    try:
+        stats = run_sweep(
+            sweep,
+            db_path,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            retry_failed=args.retry_failed,
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt as e:
+        signum = getattr(e, "signum", signal.SIGINT)
+        print(
+            f"mjswarm: sweep interrupted ({signal.Signals(signum).name}); the finished runs are "
+            f"in {db_path}: run the same command again to resume",
+            file=sys.stderr,
+        )
+        return 128 + signum
+    print(
+        f"sweep {sweep.name}: {stats.total} runs, {stats.skipped} already done, {stats.done} run "
+        f"now ({stats.failed} failed), {stats.runs_per_s:.2f} runs/s; results in {db_path}"
+    )
+    return 0
+
+
+def _sweep_report(args: argparse.Namespace, sweep, db_path) -> int:
+    """``mjswarm sweep FILE --report`` and/or ``--export PATH``: the rows of this sweep's runs."""
+    from pathlib import Path
+
+    from mjswarm.sweep import (
+        FIXED_COLUMNS,
+        export_rows,
+        format_report,
+        read_rows,
+        summarize,
+        write_plots,
+    )
+
+    ids = {r.id for r in sweep.runs()}
+    all_rows = read_rows(db_path)
+    rows = [r for r in all_rows if r["id"] in ids]
+    if args.report:
+        by = [k.strip() for k in args.by.split(",") if k.strip()] if args.by else None
+        by = list(sweep.categorical) if by is None else by
+        for k in by:
+            if k not in sweep.swept and k not in FIXED_COLUMNS:
+                allowed = ", ".join([*sweep.swept, "field_kind", "controller_kind"])
+                raise ValueError(f"--by {k!r} is not a swept key or a column; try {allowed}")
+        groups = summarize(rows, by)
+        title = f"sweep {sweep.name}: {len(rows)} of {len(ids)} runs in {db_path}"
+        if len(all_rows) > len(rows):
+            title += f" ({len(all_rows) - len(rows)} rows of other runs ignored)"
+        out_dir = Path(args.out) if args.out else db_path.parent
+        for p in write_plots(rows, by, out_dir, db_path.stem):
+            print(f"wrote {p}", file=sys.stderr)
+        if args.json:
+            print(json.dumps({"title": title, "groups": groups}, indent=1))
+        else:
+            print(format_report(groups, title=title))
+    if args.export:
+        print(f"wrote {export_rows(rows, args.export)}", file=sys.stderr)
+    return 0
+
+
 def _add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "scenario", nargs="?", default="paper", help="bundled name or .toml file (default paper)"
     )
-    p.add_argument("--field", choices=["elkilany2020", "merheb2018"], help="potential field")
-    p.add_argument("--controller", choices=["pid", "smc"], help="speed controller")
+    from mjswarm.robot import kinds  # light: the kinds' parameter classes, no MuJoCo
+
+    p.add_argument("--field", choices=kinds.names("field"), help="potential field")
+    p.add_argument("--controller", choices=kinds.names("controller"), help="speed controller")
     p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override, repeatable"
     )
@@ -282,12 +416,61 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_cmd_paper)
 
-    from mjswarm import sweep
-    from mjswarm.output import recording, video
+    p = sub.add_parser("view", help="open a saved .rrd recording in the rerun viewer")
+    p.add_argument("path", help="the .rrd file")
+    p.set_defaults(func=_cmd_view)
 
-    recording.register_cli(sub)
-    video.register_cli(sub)
-    sweep.register_cli(sub)
+    from mjswarm.output.video import CAMERAS, DEFAULT_RUNS  # light: mujoco loads when rendering
+
+    p = sub.add_parser(
+        "compare",
+        help="simulate 2-4 field/controller variants of a scenario and render them side by side",
+        description="Simulate each FIELD/CONTROLLER variant of SCENARIO and render the runs in "
+        "one mp4 (1x2 or 2x2 grid, synchronised by simulation time).",
+    )
+    p.add_argument(
+        "scenario", nargs="?", default="paper", help="bundled name or .toml file (default paper)"
+    )
+    p.add_argument(
+        "--runs",
+        default=DEFAULT_RUNS,
+        metavar="F/C,...",
+        help=f"2-4 comma-separated FIELD/CONTROLLER pairs (default {DEFAULT_RUNS})",
+    )
+    p.add_argument("--out", required=True, metavar="FILE.mp4", help="output video")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override, repeatable"
+    )
+    p.add_argument("--width", type=_int, default=1280, help="[px], multiple of 16")
+    p.add_argument("--height", type=_int, default=720, help="[px], multiple of 16")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per simulated second")
+    p.add_argument("--camera", choices=CAMERAS, default="top", help="view (default top)")
+    p.add_argument("--antialias", action="store_true", help="multisampling (2-3x slower)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser(
+        "sweep",
+        help="run a parameter sweep (local processes or Dask) into SQLite; report, export",
+        description="Many runs of a scenario, in local worker processes or on a Dask cluster, "
+        "with every result in one SQLite database per sweep (see mjswarm.sweep).",
+    )
+    p.add_argument("file", help="sweep .toml file or bundled sweep name (paper_random)")
+    p.add_argument("--dry-run", action="store_true", help="print the runs, run nothing")
+    p.add_argument("--sample", type=int, default=5, metavar="N", help="runs shown by --dry-run")
+    p.add_argument(
+        "--workers", type=int, metavar="N", help="local worker processes (default: cores)"
+    )
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on a Dask cluster instead")
+    p.add_argument("--db", metavar="PATH", help="results database (default FILE.sqlite)")
+    p.add_argument("--retry-failed", action="store_true", help="run failed runs again")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--report", action="store_true", help="statistics and plots from the database")
+    p.add_argument("--by", metavar="KEY[,KEY]", help="report groups (default: categorical axes)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--out", metavar="DIR", help="folder of the report's PNGs (default: the db's)")
+    p.add_argument("--export", metavar="PATH", help="write the rows to a .csv or .parquet file")
+    p.set_defaults(func=_cmd_sweep)
     return parser
 
 

@@ -397,21 +397,15 @@ def format_report(tables, results, opts: PaperOptions, figure_paths, wall: float
 REPORT_NOTES = [
     "* **Fig. 1 is missing** from the text: the initial positions, target and obstacle are a "
     "reconstruction that reproduces the PID timeline of Table III (docs/paper-notes.md).",
-    "* **Table III's 2.72 m** disagrees with the paper's own 4.69 m (an equilateral triangle of "
-    "side 4.69 m is 4.69/√3 = 2.708 m from its centre); the field's equilibrium is 4.688 m / "
-    "2.707 m, which is what mjswarm reports.",
-    "* **Table I** cannot come from the stated plant (c = 0.01); it matches c = 1, except the "
-    "PID (8, 5, 0) settling time, which also depends on the horizon (about 1.32 s with a 4.5 s "
-    "record instead of 1.70 s).",
-    "* **Eq. (20)** prints |S| − Ω (singular at |S| = Ω, and not saturating as Fig. 3 shows): "
-    "|S| + Ω is used. **Eq. (21)** is stable only with the error taken as v − v_ref inside the "
-    "sliding-mode law. **Table II's last row** prints Ω = 2; its numbers fit Ω = 5.",
-    "* **Unknown gains of the first key study** (α, c of the obstacle term): α = 100, "
-    "c_obstacle = 8 (mjswarm/fields.py); with β = 1, b = 1, c = 37.66 the final formation is "
-    "the paper's 2.49 m / 1.44 m.",
-    "* **SMC timeline**: the SMC phases match Table III to within ~0.5 s, not as closely as "
-    "PID's (~0.07 s): the SMC's feed-forward dv_ref/dt is the field's analytic derivative "
-    "along the robots' velocities; the paper does not say how it computed it.",
+    "* **Table III's 2.72 m** contradicts the paper's own 4.69 m (4.69/√3 = 2.708 m); mjswarm "
+    "reports the field's equilibrium, 4.688 m / 2.707 m (docs/fields/elkilany2020.md).",
+    "* **Table I** fits c = 1, not the stated plant's c = 0.01 (docs/controllers/pid.md).",
+    "* **Eqs. (20), (21) and Table II's last row** are read as |S| + Ω, as the error v − v_ref "
+    "inside the sliding-mode law, and as Ω = 5 (docs/controllers/smc.md).",
+    "* **The first key study's obstacle gains** α and c are not given: α = 100, c_obstacle = 8 "
+    "(docs/fields/merheb2018.md).",
+    "* **SMC timeline**: within ~0.5 s of Table III (PID within ~0.07 s); the paper does not say "
+    "how it computed the SMC's feed-forward dv_ref/dt (docs/paper-notes.md).",
 ]
 
 

@@ -34,7 +34,7 @@ def _bare_us(model, steps):
 
 
 def bench_step(quick: bool) -> None:
-    from mjswarm.robot.compiled import available
+    from mjswarm.sim.compiled import available
     from mjswarm.studies.run import make_simulation
 
     backends = ("numpy", "numba") if available() else ("numpy",)

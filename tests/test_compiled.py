@@ -1,20 +1,20 @@
 """The numba backend against the NumPy one: same trajectories, same phases, same Simulation
-semantics, same errors. The first run on a machine compiles the six control laws (cached on disk
-after that, see mjswarm.robot.compiled)."""
+semantics, same errors. The first run on a machine compiles the one control law (cached on disk
+after that, see mjswarm.sim.compiled)."""
 
 import re
-import types
 
 import mujoco
 import numpy as np
 import pytest
 
-from mjswarm.robot import compiled, fields
+from mjswarm.robot import law as robot_law
+from mjswarm.robot.plant import friction_force
 from mjswarm.scenarios import load_scenario
 from mjswarm.scenarios.config import ConfigError
+from mjswarm.sim import compiled
 from mjswarm.sim.simulation import (
     ComposedLaw,
-    ConstantForce,
     Simulation,
     SimulationError,
     installed_callbacks,
@@ -25,7 +25,6 @@ from mjswarm.studies.run import (
     make_law,
     make_reference,
     make_simulation,
-    make_speed_controller,
     run_scenario,
 )
 
@@ -113,17 +112,24 @@ def test_law_matches_the_numpy_loop_for_every_option(field, controller):
     for options in OPTIONS[controller]:
         for scene in SCENE:
             s = scenario(field, controller, *options, *scene)
-            numpy_loop = ComposedLaw(s.plant, make_reference(s), make_speed_controller(s))
-            plain, jit = make_law(s, "numpy"), make_law(s, "numba")
+            numpy_loop = make_law(s, "numpy")
+            assert isinstance(numpy_loop, ComposedLaw)
+            d_des, target = s.formation.desired_distance, s.target.position
+            obstacles = [o.position for o in s.obstacles]
+            plain = robot_law.Law(s.field, s.controller, s.plant, d_des, target, obstacles)
+            jit = make_law(s, "numba")
             for _ in range(5):
                 pos, vel, state = random_state(numpy_loop, 12, rng)
                 want = numpy_loop.control(state, 0.0, pos, vel, 1e-3)
-                # The kernel law uncompiled is the very same computation as the NumPy loop ...
-                for x, y in zip(want, plain.control(state, 0.0, pos, vel, 1e-3), strict=True):
-                    np.testing.assert_array_equal(x, y)
+                state3 = state.reshape(plain.initial_state(12).shape)
+                # The packed law uncompiled is the very same computation as the NumPy loop ...
+                got = plain.control(state3, 0.0, pos, vel, 1e-3)
+                for x, y in zip(want, got, strict=True):
+                    np.testing.assert_array_equal(x, y.reshape(x.shape))
                 # ... and compiled it agrees to rounding (numba's pow/exp/tanh).
-                for x, y in zip(want, jit.control(state, 0.0, pos, vel, 1e-3), strict=True):
-                    np.testing.assert_allclose(y, x, rtol=1e-11, atol=1e-11)
+                got = jit.control(state3, 0.0, pos, vel, 1e-3)
+                for x, y in zip(want, got, strict=True):
+                    np.testing.assert_allclose(y.reshape(x.shape), x, rtol=1e-11, atol=1e-11)
                 np.testing.assert_allclose(
                     jit.friction(vel), numpy_loop.friction(vel), rtol=1e-15, atol=0
                 )
@@ -138,8 +144,8 @@ def test_state_advances_once_per_step_and_repeated_calls_are_idempotent():
     a, b = short("numpy"), short("numba")
     a.run()
     b.run()
-    assert a.law.backend == "numpy" and b.law.backend == "numba"
-    assert len(b.law._law.signatures) == 1  # compiled (or loaded) before the run, never in it
+    assert isinstance(a.law, ComposedLaw) and isinstance(b.law, robot_law.Law)
+    assert len(b.law._function.signatures) == 1  # compiled (or loaded) before the run, never in it
     # Same PID integral and previous error: the state was committed once per step in both.
     np.testing.assert_allclose(b._state, a._state, rtol=1e-12, atol=1e-15)
     state, ctrl = b._state.copy(), b.data.ctrl.copy()
@@ -210,12 +216,6 @@ def test_bad_backend_and_bad_combinations(monkeypatch):
     s = scenario()
     with pytest.raises(ConfigError, match="backend must be one of 'numba', 'numpy', got 'cuda'"):
         run_scenario(s, backend="cuda")
-    with pytest.raises(ValueError, match="backend must be one of 'numba', 'numpy', got 'c'"):
-        compiled.KernelLaw(
-            fields.Elkilany2020(), make_speed_controller(s), s.plant, (0, 0), [], backend="c"
-        )
-    with pytest.raises(TypeError, match="no kernel for controller ConstantForce"):
-        compiled.KernelLaw(fields.Elkilany2020(), ConstantForce([1.0, 0.0]), s.plant, (0, 0), [])
     with pytest.raises(TypeError, match="either a reference and a controller, or a law"):
         Simulation(
             short("numpy").model,
@@ -230,7 +230,7 @@ def test_bad_backend_and_bad_combinations(monkeypatch):
     model = short("numpy").model
     messages = set()
     for loop in (
-        {"reference": make_reference(s), "controller": make_speed_controller(s)},
+        {"reference": make_reference(s), "controller": s.controller},
         {"law": make_law(s)},
     ):
         with pytest.raises(ValueError, match="not a whole number of timesteps") as err:
@@ -246,23 +246,39 @@ def test_bad_backend_and_bad_combinations(monkeypatch):
 
 
 def test_compiling_reuses_the_source_and_leaves_it_plain():
-    twin = compiled.twin(fields.elkilany2020)
-    assert twin.py_func.__code__ is fields.elkilany2020.__code__  # no second copy of the code
-    assert twin.py_func.__globals__["_radial_sum"] is compiled.twin(fields._radial_sum)
-    # the NumPy functions and their module are untouched
-    assert fields.elkilany2020.__globals__ is vars(fields)
-    assert isinstance(fields.elkilany2020, types.FunctionType)
-    assert isinstance(vars(fields)["_radial_sum"], types.FunctionType)
-    assert re.fullmatch(r"elkilany2020__nb[0-9a-f]{12}", twin.py_func.__qualname__)
+    function, friction = compiled.compiled_functions()
+    assert function.py_func is robot_law.control_law  # no second copy of the code
+    assert friction.py_func is friction_force
+    # the kernels stay plain Python functions for the NumPy backend
+    assert robot_law.field_reference.__module__ == "mjswarm.robot.law"
+    assert not hasattr(robot_law.control_law, "signatures")
 
 
-def test_stale_cache_files_of_other_digests_are_pruned(tmp_path):
-    keep = ["fields.elkilany2020__nbaaaaaaaaaaaa-162.py311.nbi", "other-3.py311.nbi"]
-    stale = [
-        "fields.elkilany2020__nbbbbbbbbbbbbb-162.py311.nbi",
-        "fields.elkilany2020__nbbbbbbbbbbbbb-162.py311.1.nbc",
-    ]
-    for name in keep + stale:
-        (tmp_path / name).write_bytes(b"")
-    compiled._prune_stale_cache(tmp_path, "aaaaaaaaaaaa")
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(keep)
+def test_cache_folder_is_named_after_every_hot_path_source(tmp_path, monkeypatch):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    digest = compiled.source_digest()
+    assert compiled.cache_dir() == tmp_path / f"numba-{digest}"
+    old = tmp_path / "numba-0123456789abcdef"
+    old.mkdir()
+    (old / "law.control_law-50.py311.nbi").write_bytes(b"")
+    other = tmp_path / "unrelated"
+    other.mkdir()
+    compiled._prune(compiled.cache_dir())
+    assert not old.exists() and other.exists()
+    # any edit of a robot/ file changes the digest
+    compiled.source_digest.cache_clear()
+    try:
+        import mjswarm.robot.fields.common as common
+
+        real = type(compiled.Path(common.__file__)).read_bytes
+
+        def edited(path):
+            data = real(path)
+            return data + b"# edit" if path.name == "common.py" else data
+
+        monkeypatch.setattr(type(compiled.Path(common.__file__)), "read_bytes", edited)
+        assert compiled.source_digest() != digest
+    finally:
+        monkeypatch.undo()
+        compiled.source_digest.cache_clear()
+    assert compiled.source_digest() == digest

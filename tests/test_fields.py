@@ -1,5 +1,5 @@
-"""Tests for mjswarm.robot.fields: analytic equilibria, exact derivatives, decentralisation, directions,
-the paper scenario integrated kinematically, and parameter validation."""
+"""Tests for mjswarm.robot.fields: analytic equilibria, exact derivatives, decentralisation,
+directions, the paper scenario integrated kinematically, and parameter validation."""
 
 import math
 import re
@@ -414,34 +414,34 @@ def test_wrappers_call_the_plain_functions():
 @pytest.mark.parametrize(
     ("cls", "name", "value", "message"),
     [
-        (fields.Elkilany2020, "d_des", -1, "field.d_des must be a finite number > 0, got -1"),
-        (
-            fields.Elkilany2020,
-            "d_des",
-            math.inf,
-            "field.d_des must be a finite number > 0, got inf",
-        ),
+        (fields.Elkilany2020, "d_lim_target", -1, "field.d_lim_target must be > 0, got -1"),
         (
             fields.Elkilany2020,
             "d_lim_target",
-            0.0,
-            "field.d_lim_target must be a finite number > 0",
+            math.inf,
+            "field.d_lim_target must be a finite number, got inf",
         ),
+        (fields.Elkilany2020, "d_lim_target", 0.0, "field.d_lim_target must be > 0, got 0.0"),
         (fields.Elkilany2020, "d_lim_obstacle", math.nan, "field.d_lim_obstacle must be a finite"),
-        (fields.Elkilany2020, "sensing_range", 0, "field.sensing_range must be a number > 0 (inf"),
-        (fields.Elkilany2020, "d_des", "5", "field.d_des must be a finite number > 0, got '5'"),
-        (fields.Elkilany2020, "d_des", True, "field.d_des must be a finite number > 0, got True"),
-        (fields.Merheb2018, "beta", 0.0, "field.beta must be a finite number > 0, got 0.0"),
-        (fields.Merheb2018, "alpha", -2.0, "field.alpha must be a finite number >= 0, got -2.0"),
-        (fields.Merheb2018, "b", math.nan, "field.b must be a finite number >= 0, got nan"),
-        (fields.Merheb2018, "c", -37.66, "field.c must be a finite number > 0, got -37.66"),
-        (fields.Merheb2018, "c_obstacle", 0, "field.c_obstacle must be a finite number > 0"),
-        (fields.Merheb2018, "sensing_range", math.nan, "field.sensing_range must be a number > 0"),
+        (fields.Elkilany2020, "sensing_range", 0, "field.sensing_range must be > 0, got 0"),
+        (fields.Elkilany2020, "d_lim_target", "5", "field.d_lim_target must be a finite number, "),
+        (fields.Elkilany2020, "d_lim_target", True, "field.d_lim_target must be a finite number"),
+        (fields.Merheb2018, "beta", 0.0, "field.beta must be > 0, got 0.0"),
+        (fields.Merheb2018, "alpha", -2.0, "field.alpha must be >= 0, got -2.0"),
+        (fields.Merheb2018, "b", math.nan, "field.b must be a finite number, got nan"),
+        (fields.Merheb2018, "c", -37.66, "field.c must be > 0, got -37.66"),
+        (fields.Merheb2018, "c_obstacle", 0, "field.c_obstacle must be > 0, got 0"),
+        (
+            fields.Merheb2018,
+            "sensing_range",
+            math.nan,
+            "field.sensing_range must be a number (inf allowed), got nan",
+        ),
         (
             fields.Merheb2018,
             "variant",
             "gazi",
-            "field.variant must be 'gazi_passino' or 'printed', got 'gazi'",
+            "field.variant must be one of 'gazi_passino', 'printed', got 'gazi'",
         ),
     ],
 )
@@ -451,7 +451,9 @@ def test_bad_parameters_raise_naming_the_field(cls, name, value, message):
 
 
 def test_good_parameters_are_accepted():
-    fields.Elkilany2020(sensing_range=math.inf, d_des=np.float64(4.0), d_lim_target=3)
+    fields.Elkilany2020(sensing_range=math.inf, d_lim_target=np.float64(4.0), d_lim_obstacle=3)
+    with pytest.raises(ValueError, match="formation.desired_distance must be > 0"):
+        fields.Elkilany2020().reference(np.zeros((1, 2)), np.zeros((1, 2)), [0, 0], [], d_des=0)
     fields.Merheb2018(alpha=0.0, b=0.0, variant="printed", sensing_range=10.0)
     with pytest.raises(TypeError):
         fields.Merheb2018(gamma=1.0)
@@ -479,8 +481,6 @@ def test_plain_functions_compile_with_numba(monkeypatch):
     """The same source compiles with numba and gives the same numbers (about 45 s to compile)."""
     import numba
 
-    for helper in ("_radial_sum", "_distances", "_inverse_cubic", "_target_terms"):
-        monkeypatch.setattr(fields, helper, numba.njit(getattr(fields, helper)))
     rng = np.random.default_rng(6)
     pos, vel = rng.normal(0.0, 4.0, (2, 5, 2))
     target, obstacles = np.array([1.0, -2.0]), rng.normal(0.0, 4.0, (2, 2))

@@ -1,4 +1,5 @@
-"""Tests of mjswarm.analysis.phases: analytic trajectories, edge cases, online/offline cross-check."""
+"""Tests of mjswarm.analysis.phases: analytic trajectories, edge cases, online/offline
+cross-check."""
 
 import json
 import math
@@ -21,7 +22,7 @@ def times(duration, dt, t0=0.0):
 
 def run_both(t, pos, target, obstacles, **kw):
     """Run the tracker and the offline function, check they agree exactly, return one result."""
-    kw.setdefault("repulsion_radius", R_REP)
+    kw.setdefault("d_lim_obstacle", R_REP)
     tracker = ph.PhaseTracker(target, obstacles, **kw)
     for k in range(t.size):
         tracker.update(t[k], pos[k])
@@ -369,7 +370,7 @@ def test_to_dict_is_json_serialisable():
 
 
 def test_finish_is_a_snapshot():
-    tracker = ph.PhaseTracker([0.0, 0.0], [], repulsion_radius=R_REP)
+    tracker = ph.PhaseTracker([0.0, 0.0], [], d_lim_obstacle=R_REP)
     tracker.update(0.0, [[5.0, 0.0]])
     first = tracker.finish()
     assert tracker.finish().to_dict() == first.to_dict()
@@ -388,8 +389,8 @@ BAD_PARAMS = [
     ("gathering_tolerance", -0.1),
     ("gathering_window", 0.0),
     ("gathering_window", -0.01),
-    ("repulsion_radius", 0.0),
-    ("repulsion_radius", math.inf),
+    ("d_lim_obstacle", 0.0),
+    ("d_lim_obstacle", math.inf),
     ("deploy_distance", -2.88),
     ("settle_band", 0.0),
     ("settle_band", "wide"),
@@ -398,7 +399,7 @@ BAD_PARAMS = [
 
 @pytest.mark.parametrize(("name", "value"), BAD_PARAMS)
 def test_bad_parameter_is_named_in_a_one_line_error(name, value):
-    kw = {"repulsion_radius": R_REP, name: value}
+    kw = {"d_lim_obstacle": R_REP, name: value}
     pattern = rf"^{name} must be a finite number .*, got {value!r}$"
     with pytest.raises(ValueError, match=pattern) as info:
         ph.PhaseTracker([0.0, 0.0], [], **kw)
@@ -409,7 +410,7 @@ def test_bad_parameter_is_named_in_a_one_line_error(name, value):
 
 def test_unknown_keyword_is_a_type_error():
     with pytest.raises(TypeError):
-        ph.PhaseTracker([0.0, 0.0], [], repulsion_radius=R_REP, window=0.01)
+        ph.PhaseTracker([0.0, 0.0], [], d_lim_obstacle=R_REP, window=0.01)
 
 
 @pytest.mark.parametrize(
@@ -422,11 +423,11 @@ def test_unknown_keyword_is_a_type_error():
 )
 def test_bad_points(target, obstacles, match):
     with pytest.raises(ValueError, match=match):
-        ph.PhaseTracker(target, obstacles, repulsion_radius=R_REP)
+        ph.PhaseTracker(target, obstacles, d_lim_obstacle=R_REP)
 
 
 def test_bad_samples_online():
-    tracker = ph.PhaseTracker([0.0, 0.0], [], repulsion_radius=R_REP)
+    tracker = ph.PhaseTracker([0.0, 0.0], [], d_lim_obstacle=R_REP)
     with pytest.raises(ValueError, match="at least one update"):
         tracker.finish()
     with pytest.raises(ValueError, match=r"pos must have shape \(N, 2\)"):
@@ -441,7 +442,7 @@ def test_bad_samples_online():
 
 
 def test_bad_trajectory_offline():
-    kw = {"repulsion_radius": R_REP}
+    kw = {"d_lim_obstacle": R_REP}
     with pytest.raises(ValueError, match=r"t must have shape \(T,\)"):
         ph.phases_from_trajectory([], np.zeros((0, 1, 2)), [0.0, 0.0], [], **kw)
     with pytest.raises(ValueError, match=r"pos must have shape \(2, N, 2\)"):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import re
@@ -17,9 +16,10 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
+from mjswarm import cli
 from mjswarm.analysis.phases import phase_at, phases_from_trajectory
 from mjswarm.output import recording
-from mjswarm.output.recording import Recording
+from mjswarm.output.recording import Recording, sinks
 from mjswarm.scenarios import layout, load_scenario, with_changes
 from mjswarm.scenarios.config import scenario_to_dict
 from mjswarm.sim.simulation import Trajectory
@@ -111,7 +111,9 @@ def paper12(tmp_path_factory):
 
 
 def test_import_does_not_import_rerun():
-    code = "import sys, mjswarm.studies.run, mjswarm.output.recording; print('rerun' in sys.modules)"
+    code = (
+        "import sys, mjswarm.studies.run, mjswarm.output.recording; print('rerun' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -175,7 +177,7 @@ def test_distances_equal_the_trajectory(paper12):
     refs = {
         "robot_target/deploy_distance": 2.88,
         "robot_robot/desired": 5.0,
-        "robot_obstacle/repulsive_radius": 5.752,
+        "robot_obstacle/d_lim_obstacle": 5.752,
     }
     for name, value in refs.items():
         t, _, rows = temporal(chunks, f"/runs/pid/distance/{name}", "Scalars:scalars")
@@ -294,7 +296,7 @@ def test_finish_alone_logs_a_finished_run_with_collisions(tmp_path):
         pos,
         scenario.target.position,
         [o.position for o in scenario.obstacles],
-        repulsion_radius=scenario.field.d_lim_obstacle,
+        d_lim_obstacle=scenario.field.d_lim_obstacle,
     )
     path = tmp_path / "after.rrd"
     with Recording(rrd=path) as rec:
@@ -345,7 +347,7 @@ def test_connect_streams_to_a_grpc_server(tmp_path):
     # `rerun --save` hosts a gRPC proxy (here on loopback only) and writes what it receives.
     server = subprocess.Popen(
         [
-            recording._rerun_executable(),
+            sinks._rerun_executable(),
             "--bind",
             "127.0.0.1",
             "--port",
@@ -359,7 +361,7 @@ def test_connect_streams_to_a_grpc_server(tmp_path):
         env={**os.environ, "RERUN_APP_ONLY": "true"},
     )
     try:
-        _wait(lambda: recording._listening("127.0.0.1", port, 0.1), 15, "the server")
+        _wait(lambda: sinks._listening("127.0.0.1", port, 0.1), 15, "the server")
         scenario = with_changes(load_scenario("paper"), ["duration=1.0"])
         with Recording(connect=url) as rec:
             logger = rec.run_logger("live", scenario)
@@ -445,8 +447,7 @@ def test_bad_run_names(tmp_path):
 
 
 def test_view_cli_without_display_or_file(tmp_path, monkeypatch, capsys):
-    parser = argparse.ArgumentParser(prog="mjswarm")
-    recording.register_cli(parser.add_subparsers(dest="command", required=True))
+    parser = cli.build_parser()
     args = parser.parse_args(["view", str(tmp_path / "missing.rrd")])
     assert args.func(args) == 2
     assert "no recording at" in capsys.readouterr().err

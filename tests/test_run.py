@@ -55,7 +55,7 @@ def test_online_phases_equal_offline_phases(controller):
         tr.pos,
         s.target.position,
         [o.position for o in s.obstacles],
-        repulsion_radius=s.field.d_lim_obstacle,
+        d_lim_obstacle=s.field.d_lim_obstacle,
         desired_distance=s.formation.desired_distance,
         deploy_distance=s.target.deploy_distance,
     )

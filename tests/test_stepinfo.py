@@ -1,4 +1,5 @@
-"""Tests for mjswarm.analysis.stepinfo: python-control as the external reference, closed forms as oracles."""
+"""Tests for mjswarm.analysis.stepinfo: python-control as the external reference, closed forms
+as oracles."""
 
 from __future__ import annotations
 

@@ -1,7 +1,6 @@
 """Sweeps: the file format and its expansion, local and Dask execution, worker deaths, an
 interrupted sweep command, failed runs, resume, report and export."""
 
-import argparse
 import csv
 import hashlib
 import json
@@ -19,6 +18,8 @@ import numpy as np
 import pytest
 
 from mjswarm import sweep as sw
+from mjswarm.cli import build_parser
+from mjswarm.cli import main as cli_main
 from mjswarm.scenarios import load_scenario
 from mjswarm.scenarios.config import ConfigError, scenario_from_dict
 from mjswarm.studies.run import run_scenario
@@ -83,9 +84,7 @@ def integrity(db) -> str:
 
 
 def cli(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="mjswarm")
-    sw.register_cli(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
+    args = build_parser().parse_args(argv)
     return args.func(args)
 
 
@@ -114,8 +113,9 @@ def db_a(tmp_path_factory):
 
 
 def test_expansion_counts_values_seeds_and_ids(tmp_path):
-    body = (
-        '[axes]\n"controller.kind" = ["pid", "smc"]\n'
+    body = (  # kind-specific keys are swept within one kind: a PID run has no controller.k_sw
+        '"controller.kind" = "smc"\n'
+        '[axes]\n"controller.switching" = ["tanh", "fraction"]\n'
         '"field.d_lim_obstacle" = {range = [3.0, 6.0], num = 3}\n'
         '"controller.k_sw" = {start = 1.0, stop = 2.0, step = 0.25}\n'
         '"controller.surface" = {range = [1, 2], num = 2}\n'
@@ -128,14 +128,14 @@ def test_expansion_counts_values_seeds_and_ids(tmp_path):
     assert sweep.axes["field.d_lim_obstacle"] == (3.0, 4.5, 6.0)
     assert sweep.axes["controller.k_sw"] == (1.0, 1.25, 1.5, 1.75, 2.0)
     assert sweep.axes["controller.surface"] == (1, 2)  # integer ranges stay integers
-    assert sweep.categorical == ("controller.kind",)
+    assert sweep.categorical == ("controller.switching",)
     runs = sweep.runs()
     assert len(runs) == sweep.n_runs == 2 * 3 * 5 * 2 * 4 * 2
     assert len({r.id for r in runs}) == len(runs)
     assert [r.index for r in runs] == list(range(len(runs)))
     for r in runs:  # every run's scenario is valid and carries its parameters
         s = scenario_from_dict(sw.scenario_data(sweep.base_data, r.overrides))
-        assert s.controller.kind == r.params["controller.kind"] and s.seed == r.seed
+        assert s.controller.switching == r.params["controller.switching"] and s.seed == r.seed
         assert s.duration == 1.0 and s.robots.initial == tuple(
             map(tuple, r.overrides["robots.initial"])
         )
@@ -244,15 +244,15 @@ def test_bad_sweep_files_raise_one_line_errors(tmp_path, monkeypatch, text, mess
 
 
 def test_cli_errors(tmp_path, capsys):
-    assert sw.main([str(tmp_path / "missing.toml")]) == 2
+    assert cli_main(["sweep", str(tmp_path / "missing.toml")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("mjswarm: error: sweep file ") and "does not exist" in err
     path = write(tmp_path, SWEEP_B)
-    assert sw.main([str(path), "--workers", "0"]) == 2
+    assert cli_main(["sweep", str(path), "--workers", "0"]) == 2
     assert "mjswarm: error: --workers must be >= 1, got 0" in capsys.readouterr().err
-    assert sw.main([str(path), "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert cli_main(["sweep", str(path), "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "give --workers or --scheduler" in capsys.readouterr().err
-    assert sw.main([str(path), "--report"]) == 2  # nothing has run yet
+    assert cli_main(["sweep", str(path), "--report"]) == 2  # nothing has run yet
     assert "no sweep database at" in capsys.readouterr().err
 
 
@@ -277,7 +277,8 @@ def test_dry_run_prints_count_sample_and_invalid_runs(tmp_path, capsys):
 
 
 def test_paper_sweep_is_200_valid_runs(capsys):
-    sweep = sw.sweep_from_dict(tomllib.loads(sw.PAPER_SWEEP), name="paper_random")
+    text = sw.bundled_sweep_text("paper_random")
+    sweep = sw.sweep_from_dict(tomllib.loads(text), name="paper_random")
     runs = sweep.runs()
     assert len(runs) == 200 and sweep.axes == {"controller.kind": ("pid", "smc")}
     assert len({json.dumps(r.params["robots.initial"]) for r in runs}) == 100
@@ -289,13 +290,16 @@ def test_paper_sweep_is_200_valid_runs(capsys):
     assert "valid: 200 of 200 runs" in out
 
 
-def test_the_bundled_sweep_file_is_paper_sweep():
+def test_the_bundled_sweeps_are_the_files_in_scenarios_sweeps():
     from importlib import resources
 
-    f = resources.files("mjswarm.scenarios").joinpath("sweeps", "paper_random.toml")
-    if not f.is_file():
-        pytest.skip("mjswarm/scenarios/sweeps/paper_random.toml is not saved yet")
-    assert f.read_text() == sw.PAPER_SWEEP
+    folder = resources.files("mjswarm.scenarios").joinpath("sweeps")
+    files = sorted(f.name for f in folder.iterdir() if f.name.endswith(".toml"))
+    assert [f"{name}.toml" for name in sw.bundled_sweeps()] == files
+    assert "paper_random" in sw.bundled_sweeps()
+    for name in sw.bundled_sweeps():
+        assert sw.bundled_sweep_text(name) == folder.joinpath(f"{name}.toml").read_text()
+    assert sw.bundled_sweep_text("no_such_sweep") is None
 
 
 # --- metrics -----------------------------------------------------------------------------------
@@ -484,7 +488,7 @@ def test_an_interrupted_sweep_resumes_to_every_run_exactly_once(tmp_path, sig):
     ) + POSITIONS.format(count=12)
     path = write(tmp_path, text)
     db = tmp_path / "study.sqlite"
-    command = [sys.executable, "-m", "mjswarm.sweep", str(path), "--workers", "2", "--quiet"]
+    command = [sys.executable, "-m", "mjswarm", "sweep", str(path), "--workers", "2", "--quiet"]
     proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60

@@ -1,10 +1,8 @@
-"""Tests of mjswarm.output.video: frame timing, layout and camera maths without OpenGL; rendered videos
-decoded back (frame count, size, content, a robot's pixel track, labelled tiles); atomic writes
-on failure; the OpenGL fallback; the ``compare`` CLI."""
+"""Tests of the mjswarm.output.video package: frame timing, layout and camera maths without
+OpenGL; rendered videos decoded back (frame count, size, content, a robot's pixel track,
+labelled tiles); atomic writes on failure; the OpenGL fallback; the ``compare`` CLI."""
 
-import argparse
 import colorsys
-import glob
 import math
 import os
 import re
@@ -15,9 +13,10 @@ import imageio_ffmpeg
 import numpy as np
 import pytest
 
+from mjswarm import cli, palette
 from mjswarm.output import video
+from mjswarm.output.video import encode, gl, render, scene
 from mjswarm.scenarios import load_scenario, with_changes
-from mjswarm.sim.model import robot_color
 from mjswarm.studies.run import run_scenario
 
 FPS = 30
@@ -74,11 +73,11 @@ def erode(mask):
     return out
 
 
-def robot_blob(frame, i, n):
-    """Centroid (column, row) of robot i's disc: pixels of its hue, saturated, after an erosion
-    that removes its thin trail (2 px at 240 rows; the disc is 8 px across)."""
+def robot_blob(frame, i):
+    """Centroid (column, row) of robot i's disc: pixels of its palette hue, saturated, after an
+    erosion that removes its thin trail (2 px at 240 rows; the disc is 8 px across)."""
     hsv = np.apply_along_axis(lambda p: colorsys.rgb_to_hsv(*(p / 255.0)), -1, frame)
-    hue = colorsys.rgb_to_hsv(*robot_color(i, n)[:3])[0]
+    hue = colorsys.rgb_to_hsv(*palette.rgba(palette.robot_rgb(i))[:3])[0]
     dh = np.abs((hsv[..., 0] - hue + 0.5) % 1.0 - 0.5)
     mask = erode((dh < 0.05) & (hsv[..., 1] > 0.5) & (hsv[..., 2] > 0.3))
     rows, cols = np.nonzero(mask)
@@ -165,7 +164,7 @@ def test_following_camera_keeps_up_with_sudden_fast_motion(run4):
 
 def test_formation_is_the_triangle_of_side_d_des_around_the_target(run4):
     s = run4.scenario
-    circle, triangle = video._formation_polylines(s, run4.trajectory.pos[-1])
+    circle, triangle = scene.formation_polylines(s, run4.trajectory.pos[-1])
     target = np.asarray(s.target.position)
     np.testing.assert_allclose(np.linalg.norm(circle - target, axis=1), s.target.deploy_distance)
     sides = np.linalg.norm(np.diff(triangle, axis=0), axis=1)
@@ -204,23 +203,23 @@ def test_comparison_rejects_bad_run_lists(run4, tmp_path):
 
 def test_no_opengl_backend_is_a_clear_error(run4, tmp_path, monkeypatch, capsys):
     def no_gl(model, width, height):
-        raise video._GLUnavailable("MUJOCO_GL=egl: Cannot initialize a EGL device display")
+        raise gl.GLUnavailable("MUJOCO_GL=egl: Cannot initialize a EGL device display")
 
-    monkeypatch.setattr(video, "_open_renderer", no_gl)
-    monkeypatch.setattr(video, "_gl_backend", lambda: "egl")
+    monkeypatch.setattr(gl, "open_renderer", no_gl)
+    monkeypatch.setattr(gl, "current_backend", lambda: "egl")
     out = tmp_path / "v.mp4"
-    monkeypatch.setattr(video, "_osmesa_available", lambda: False)
+    monkeypatch.setattr(gl, "osmesa_available", lambda: False)
     with pytest.raises(RuntimeError, match=r"no OpenGL backend .*EGL device.*libOSMesa is not"):
         video.render_video(run4, out, width=160, height=128)
     assert list(tmp_path.iterdir()) == []
 
     # OSMesa present, but it fails too: both failures named, the fallback announced
-    def osmesa_fails(runs, path, options, *, backend):
+    def osmesa_fails(render, runs, path, options, *, backend):
         assert backend == "osmesa"
-        raise video._GLUnavailable("MUJOCO_GL=osmesa: Failed to create OSMesa GL context.")
+        raise gl.GLUnavailable("MUJOCO_GL=osmesa: Failed to create OSMesa GL context.")
 
-    monkeypatch.setattr(video, "_osmesa_available", lambda: True)
-    monkeypatch.setattr(video, "_render_in_subprocess", osmesa_fails)
+    monkeypatch.setattr(gl, "osmesa_available", lambda: True)
+    monkeypatch.setattr(gl, "render_in_subprocess", osmesa_fails)
     with pytest.raises(RuntimeError, match=r"EGL device.*OSMesa GL context.*libosmesa6") as e:
         video.render_video(run4, out, width=160, height=128)
     assert "\n" not in str(e.value)
@@ -233,19 +232,19 @@ def test_fallback_tries_egl_then_osmesa_in_child_processes(run4, tmp_path, monke
     then OSMesa."""
 
     def no_gl(model, width, height):
-        raise video._GLUnavailable("MUJOCO_GL=glfw: no display")
+        raise gl.GLUnavailable("MUJOCO_GL=glfw: no display")
 
     tried = []
 
-    def child(runs, path, options, *, backend):
+    def child(render, runs, path, options, *, backend):
         tried.append(backend)
         if backend == "egl":
-            raise video._GLUnavailable("MUJOCO_GL=egl: no EGL device")
+            raise gl.GLUnavailable("MUJOCO_GL=egl: no EGL device")
 
-    monkeypatch.setattr(video, "_open_renderer", no_gl)
-    monkeypatch.setattr(video, "_gl_backend", lambda: "glfw")
-    monkeypatch.setattr(video, "_osmesa_available", lambda: True)
-    monkeypatch.setattr(video, "_render_in_subprocess", child)
+    monkeypatch.setattr(gl, "open_renderer", no_gl)
+    monkeypatch.setattr(gl, "current_backend", lambda: "glfw")
+    monkeypatch.setattr(gl, "osmesa_available", lambda: True)
+    monkeypatch.setattr(gl, "render_in_subprocess", child)
     assert video.render_video(run4, tmp_path / "v.mp4", width=160, height=128)
     assert tried == ["egl", "osmesa"]
 
@@ -282,8 +281,8 @@ def test_video_decodes_with_the_frames_asked_for(run4, tmp_path):
         pos, fps=FPS, aspect=320 / 240, camera="fixed", scenario=s, all_pos=tr.pos[::2]
     )
     for i in range(s.n_robots):
-        first = robot_blob(frames[0], i, s.n_robots)
-        last = robot_blob(frames[-1], i, s.n_robots)
+        first = robot_blob(frames[0], i)
+        last = robot_blob(frames[-1], i)
         expect_first, expect_last = video.project_top(views, 0, pos[[0, -1], i], 320, 240)
         assert np.linalg.norm(first - expect_first) < 2.0, (i, first, expect_first)
         assert np.linalg.norm(last - expect_last) < 2.0, (i, last, expect_last)
@@ -326,7 +325,7 @@ def test_comparison_has_four_distinct_labelled_tiles(quad_runs, tmp_path):
 
 @pytest.mark.render
 def test_writer_failure_midway_leaves_no_file(run4, tmp_path, monkeypatch):
-    real = video._open_writer
+    real = encode.open_writer
 
     class Failing:
         def __init__(self, path, fps):
@@ -341,7 +340,7 @@ def test_writer_failure_midway_leaves_no_file(run4, tmp_path, monkeypatch):
         def close(self):
             self.inner.close()
 
-    monkeypatch.setattr(video, "_open_writer", Failing)
+    monkeypatch.setattr(encode, "open_writer", Failing)
     out = tmp_path / "v.mp4"
     with pytest.raises(RuntimeError, match=r"could not write video .*v\.mp4.*: disk full"):
         video.render_video(run4, out, width=160, height=128)
@@ -357,7 +356,7 @@ def test_writer_failure_midway_leaves_no_file(run4, tmp_path, monkeypatch):
 
 @pytest.mark.render
 def test_frame_count_mismatch_is_an_error(run4, tmp_path, monkeypatch):
-    monkeypatch.setattr(video, "_count_frames", lambda path: 3)
+    monkeypatch.setattr(encode, "count_frames", lambda path: 3)
     out = tmp_path / "v.mp4"
     with pytest.raises(RuntimeError, match=r"holds 3 frames, 121 were written"):
         video.render_video(run4, out, width=160, height=128)
@@ -377,10 +376,10 @@ def test_child_process_rendering_writes_the_same_video(run4, tmp_path):
         progress=lambda f, n: notes.append(f),
         antialias=False,
     )
-    video._render_in_subprocess([(None, run4)], str(out), options, backend="egl")
+    gl.render_in_subprocess(render.render_runs, [(None, run4)], str(out), options, backend="egl")
     assert len(read_frames(out)) == 41
     assert notes and notes[-1] == 1.0
-    assert glob.glob(str(tmp_path / ".*partial*")) == []
+    assert list(tmp_path.iterdir()) == [out]  # no temporary file left
 
 
 @pytest.mark.render
@@ -401,9 +400,7 @@ def test_bench_fps_measures_something():
 
 
 def parser():
-    p = argparse.ArgumentParser(prog="mjswarm")
-    video.register_cli(p.add_subparsers(dest="command", required=True))
-    return p
+    return cli.build_parser()
 
 
 def test_parse_runs_accepts_the_grid_and_rejects_bad_items():
@@ -438,7 +435,7 @@ def test_compare_parser_defaults():
         30.0,
         "top",
     )
-    assert args.func is video._cmd_compare
+    assert args.func is cli._cmd_compare
 
 
 def test_compare_rejects_bad_sizes_before_simulating(tmp_path):

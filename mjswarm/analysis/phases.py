@@ -1,4 +1,4 @@
-"""Phase tracking and run metrics of a swarm run, as defined in Section II.B of the paper.
+"""The phases and run metrics of a swarm run, as defined in Section II.B of the paper.
 
 Yazici & Temeltas, "Performance Comparison for Aggregation and Formation of Swarm Robots",
 Section II.B (Problem Definition) and Table III. The paper divides a run into phases:
@@ -29,7 +29,7 @@ settling-time rule in the spirit of ``step_info``. With samples ``t_k`` (s) of r
   (With irregular sampling the gathered samples themselves must span the window.) A single robot
   has no pairs: ``gathering_end = t[0]``.
 * **obstacle_start**: the first sample at which some robot is strictly inside some obstacle's
-  repulsive region, ``d_io < repulsion_radius``. **obstacle_end**: the first later sample at
+  repulsive region, ``d_io < d_lim_obstacle``. **obstacle_end**: the first later sample at
   which no robot is inside any region. Every such interval is kept in ``obstacle_intervals`` as
   ``(start, end)``, ``end = None`` if a robot is still inside at the last sample;
   ``obstacle_start``/``obstacle_end`` are those of the first interval.
@@ -43,19 +43,25 @@ settling-time rule in the spirit of ``step_info``. With samples ``t_k`` (s) of r
 Metrics: minimum ``d_ij`` over all pairs and samples (``inf`` for one robot), minimum ``d_io``
 (``inf`` without obstacles), final ``d_it`` ``(N,)`` and final ``d_ij`` ``(N(N-1)/2,)``.
 
-Two independent implementations give bit-identical results: :class:`PhaseTracker` is fed one
-sample at a time from inside a simulation loop, :func:`phases_from_trajectory` works on a whole
-``(T, N, 2)`` trajectory with boolean masks. :func:`phase_at` turns a :class:`Phases` into a
-per-sample label series.
+Two independent implementations give bit-identical results:
+:class:`~mjswarm.analysis.tracker.PhaseTracker` (in :mod:`mjswarm.analysis.tracker`, re-exported
+here) is fed one sample at a time from inside a simulation loop, :func:`phases_from_trajectory`
+works on a whole ``(T, N, 2)`` trajectory with boolean masks. :func:`phase_at` turns a
+:class:`Phases` into a per-sample label series.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from mjswarm.analysis.tracker import PhaseTracker
 
 __all__ = [
     "AVOIDANCE",
@@ -92,8 +98,6 @@ EVENT_KINDS = (
     "deployment_end",
 )
 _KIND_RANK = {kind: rank for rank, kind in enumerate(EVENT_KINDS)}
-
-_INITIAL_CAPACITY = 1024  # rows of the deployment history before the first doubling
 
 
 @dataclass(frozen=True)
@@ -194,7 +198,7 @@ def _check_params(
     desired_distance: float,
     gathering_tolerance: float,
     gathering_window: float,
-    repulsion_radius: float,
+    d_lim_obstacle: float,
     deploy_distance: float,
     settle_band: float,
 ) -> tuple[float, float, float, float, float, float]:
@@ -202,7 +206,7 @@ def _check_params(
         ("desired_distance", desired_distance, "> 0 [m]", lambda x: x > 0),
         ("gathering_tolerance", gathering_tolerance, ">= 0 [m]", lambda x: x >= 0),
         ("gathering_window", gathering_window, "> 0 [s]", lambda x: x > 0),
-        ("repulsion_radius", repulsion_radius, "> 0 [m]", lambda x: x > 0),
+        ("d_lim_obstacle", d_lim_obstacle, "> 0 [m]", lambda x: x > 0),
         ("deploy_distance", deploy_distance, "> 0 [m]", lambda x: x > 0),
         ("settle_band", settle_band, "> 0 (relative)", lambda x: x > 0),
     )
@@ -260,247 +264,43 @@ def _detail_deployment_end(final: NDArray[np.float64], band: float) -> str:
     return f"robot–target distances stay within {band:.1%} of their final values [{values}] m"
 
 
-def _sorted_events(events: list[PhaseEvent]) -> tuple[PhaseEvent, ...]:
-    return tuple(sorted(events, key=lambda e: (e.time, _KIND_RANK[e.kind])))
+def _make_phases(
+    *,
+    gathering_end: float | None,
+    intervals: Sequence[Sequence[float | None]],
+    deployment_start: float | None,
+    deployment_end: float | None,
+    min_robot_robot: float,
+    min_robot_obstacle: float,
+    final_robot_target: NDArray[np.float64],
+    final_robot_robot: NDArray[np.float64],
+    events: list[PhaseEvent],
+) -> Phases:
+    """A :class:`Phases` from either implementation's results.
 
-
-class PhaseTracker:
-    """Online phase tracker, fed one sample at a time from inside a simulation loop.
-
-    Each :meth:`update` costs O(N² + NM) NumPy work on small arrays. The only state that grows
-    is the robot–target distance history from ``deployment_start`` on (a float array that
-    doubles when full), which ``deployment_end`` needs because the final distances are known
-    only at the end. :meth:`finish` does not change the tracker: it may be called mid-run for a
-    snapshot, and updates may continue after it.
-
-    Args:
-        target: Target position ``(2,)`` [m].
-        obstacles: Obstacle positions ``(M, 2)`` [m], ``M`` may be 0.
-        repulsion_radius: Radius of each obstacle's repulsive region [m] (5.752 in the paper
-            scenario).
-        desired_distance: Desired robot–robot distance ``d_des`` [m].
-        gathering_tolerance: Half-width of the gathering band around ``d_des`` [m].
-        gathering_window: Time the band must hold [s].
-        deploy_distance: Robot–target distance that starts deployment [m].
-        settle_band: Relative band around the final robot–target distances that ends
-            deployment.
-
-    Raises:
-        ValueError: On a non-positive or non-finite parameter, or badly shaped points.
-
-    Example:
-        >>> tracker = PhaseTracker([10.0, 0.0], [[0.0, 5.0]], repulsion_radius=5.752)
-        >>> for k in range(n_steps):  # doctest: +SKIP
-        ...     tracker.update(k * dt, data.xpos[robot_ids, :2])
-        >>> phases = tracker.finish()  # doctest: +SKIP
+    ``intervals`` are ``(start, end)`` pairs (tuples or lists); the final distances are copied
+    and made read-only; the events are put in time order, same-sample ties in
+    :data:`EVENT_KINDS` order.
     """
-
-    def __init__(
-        self,
-        target: ArrayLike,
-        obstacles: ArrayLike,
-        *,
-        repulsion_radius: float,
-        desired_distance: float = 5.0,
-        gathering_tolerance: float = 0.1,
-        gathering_window: float = 0.01,
-        deploy_distance: float = 2.88,
-        settle_band: float = 0.02,
-    ) -> None:
-        (
-            self._d_des,
-            self._tol,
-            self._window,
-            self._radius,
-            self._deploy,
-            self._band,
-        ) = _check_params(
-            desired_distance,
-            gathering_tolerance,
-            gathering_window,
-            repulsion_radius,
-            deploy_distance,
-            settle_band,
-        )
-        self._target = _check_points("target", target, "(2,)")
-        self._obstacles = _check_points("obstacles", obstacles, "(M, 2)")
-        self._n_robots: int | None = None
-        self._last_t = -math.inf
-        # gathering
-        self._run_start: float | None = None  # time of the first sample of the gathered run
-        self._gathering_end: float | None = None
-        # obstacle avoidance
-        self._inside = False
-        self._intervals: list[list[float | None]] = []  # one entry per interval, not per sample
-        # deployment
-        self._deployment_start: float | None = None
-        self._hist_t = np.empty(0)
-        self._hist_d = np.empty((0, 0))
-        self._n_hist = 0
-        # metrics
-        self._min_d = np.empty(0)  # running minima of the robot-robot, robot-obstacle distances
-        self._last_rt = np.empty(0)
-        self._last_rr = np.empty(0)
-        self._events: list[PhaseEvent] = []
-
-    @property
-    def n_samples(self) -> int:
-        """Number of samples seen so far."""
-        return self._n_samples if self._n_robots is not None else 0
-
-    def _first_sample(self, n_robots: int) -> None:
-        n, m = n_robots, self._obstacles.shape[0]
-        self._n_robots = n
-        iu, ju = np.triu_indices(n, 1)
-        self._n_pairs = iu.size
-        # Every distance of a sample comes from one gather over the points [robots; obstacles;
-        # target]: robot pairs (triu order), robot-obstacle (robot-major, (N, M)), robot-target.
-        robots = np.arange(n)
-        self._ia = np.concatenate([iu, np.repeat(robots, m), robots])
-        self._ib = np.concatenate([ju, n + np.tile(np.arange(m), n), np.full(n, n + m)])
-        self._points = np.concatenate([np.zeros((n, 2)), self._obstacles, self._target[None, :]])
-        self._n_ro = n * m
-        self._min_d = np.full(self._n_pairs + self._n_ro, math.inf)
-        self._n_samples = 0
-        self._hist_t = np.empty(_INITIAL_CAPACITY)
-        self._hist_d = np.empty((_INITIAL_CAPACITY, n_robots))
-
-    def update(self, t: float, pos: ArrayLike) -> None:
-        """Feed one sample.
-
-        Args:
-            t: Sample time [s], strictly greater than the previous one.
-            pos: Robot positions ``(N, 2)`` [m]; ``N`` is fixed by the first call.
-
-        Raises:
-            ValueError: On a non-increasing time, a wrong shape or non-finite positions.
-        """
-        t = float(t)
-        pos = np.asarray(pos, dtype=float)
-        if self._n_robots is None:
-            if pos.ndim != 2 or pos.shape[1] != 2 or pos.shape[0] < 1:
-                raise ValueError(f"pos must have shape (N, 2) with N >= 1, got {pos.shape}")
-            self._first_sample(pos.shape[0])
-        elif pos.shape != (self._n_robots, 2):
-            raise ValueError(f"pos must have shape ({self._n_robots}, 2), got {pos.shape}")
-        if not t > self._last_t:
-            raise ValueError(f"t must increase strictly, got {t!r} after {self._last_t!r}")
-        if not np.isfinite(pos).all():
-            raise ValueError(f"pos must be finite at t = {t!r}")
-        self._last_t = t
-        self._n_samples += 1
-
-        # The same floats as phases_from_trajectory (p_i - p_x, then sqrt(dx*dx + dy*dy)), from
-        # a few NumPy calls: the per-call overhead, not the arithmetic, is the cost here.
-        points = self._points
-        points[: self._n_robots] = pos
-        diff = points[self._ia] - points[self._ib]
-        sq = diff * diff
-        d = np.sqrt(sq[:, 0] + sq[:, 1])
-        n_pairs, n_near = self._n_pairs, self._n_pairs + self._n_ro
-        d_rr = d[:n_pairs]
-        d_rt = d[n_near:]
-        self._last_rr = d_rr
-        self._last_rt = d_rt
-        np.minimum(self._min_d, d[:n_near], out=self._min_d)
-
-        if self._gathering_end is None:
-            self._update_gathering(t, d_rr)
-        if self._n_ro:
-            self._update_obstacles(t, d[n_pairs:n_near].reshape(self._n_robots, -1))
-        self._update_deployment(t, d_rt)
-
-    def _update_gathering(self, t: float, d_rr: NDArray[np.float64]) -> None:
-        dev = np.abs(d_rr - self._d_des)
-        if self._n_pairs == 0:
-            self._gathering_end = t
-        elif bool((dev <= self._tol).all()):
-            if self._run_start is None:
-                self._run_start = t
-            if t - self._run_start >= self._window - TIME_TOL:
-                self._gathering_end = t
-        else:
-            self._run_start = None
-            return
-        if self._gathering_end is not None:
-            max_dev = float(dev.max()) if self._n_pairs else 0.0
-            detail = _detail_gathering(self._n_pairs, max_dev, self._d_des, self._tol)
-            self._events.append(PhaseEvent(t, "gathering_end", detail))
-
-    def _update_obstacles(self, t: float, d_ro: NDArray[np.float64]) -> None:
-        inside = bool((d_ro < self._radius).any())
-        if inside and not self._inside:
-            self._intervals.append([t, None])
-            robot, obstacle = np.unravel_index(int(np.argmin(d_ro)), d_ro.shape)
-            detail = _detail_obstacle_start(
-                int(robot), int(obstacle), float(d_ro[robot, obstacle]), self._radius
-            )
-            self._events.append(PhaseEvent(t, "obstacle_start", detail))
-        elif self._inside and not inside:
-            self._intervals[-1][1] = t
-            self._events.append(
-                PhaseEvent(t, "obstacle_end", _detail_obstacle_end(float(d_ro.min())))
-            )
-        self._inside = inside
-
-    def _update_deployment(self, t: float, d_rt: NDArray[np.float64]) -> None:
-        if self._deployment_start is None:
-            if not bool((d_rt <= self._deploy).any()):
-                return
-            self._deployment_start = t
-            robot = int(np.argmin(d_rt))
-            detail = _detail_deployment_start(robot, float(d_rt[robot]), self._deploy)
-            self._events.append(PhaseEvent(t, "deployment_start", detail))
-        if self._n_hist == self._hist_t.shape[0]:
-            # Double the capacity: amortised O(1) per sample, no per-sample Python objects.
-            cap = 2 * self._n_hist
-            self._hist_t = np.concatenate([self._hist_t, np.empty(cap - self._n_hist)])
-            self._hist_d = np.concatenate([self._hist_d, np.empty((cap - self._n_hist, d_rt.size))])
-        self._hist_t[self._n_hist] = t
-        self._hist_d[self._n_hist] = d_rt
-        self._n_hist += 1
-
-    def finish(self) -> Phases:
-        """Phases and metrics of the samples seen so far.
-
-        Raises:
-            ValueError: If no sample was given.
-        """
-        if self._n_robots is None:
-            raise ValueError("finish() needs at least one update(t, pos) sample")
-        events = list(self._events)
-        deployment_end = None
-        if self._deployment_start is not None:
-            hist = self._hist_d[: self._n_hist]
-            final = hist[-1]
-            ok = (np.abs(hist - final) <= self._band * final).all(axis=1)
-            violations = np.flatnonzero(~ok)
-            first = int(violations[-1]) + 1 if violations.size else 0
-            deployment_end = float(self._hist_t[first])
-            detail = _detail_deployment_end(final, self._band)
-            events.append(PhaseEvent(deployment_end, "deployment_end", detail))
-        intervals = tuple((start, end) for start, end in self._intervals)
-        first_interval = intervals[0] if intervals else (None, None)
-        final_rt = self._last_rt.copy()
-        final_rr = self._last_rr.copy()
-        final_rt.setflags(write=False)
-        final_rr.setflags(write=False)
-        pairs, near = self._min_d[: self._n_pairs], self._min_d[self._n_pairs :]
-        min_rr = float(pairs.min()) if pairs.size else math.inf
-        min_ro = float(near.min()) if near.size else math.inf
-        return Phases(
-            gathering_end=self._gathering_end,
-            obstacle_start=first_interval[0],
-            obstacle_end=first_interval[1],
-            deployment_start=self._deployment_start,
-            deployment_end=deployment_end,
-            obstacle_intervals=intervals,
-            min_robot_robot=min_rr,
-            min_robot_obstacle=min_ro,
-            final_robot_target=final_rt,
-            final_robot_robot=final_rr,
-            events=_sorted_events(events),
-        )
+    intervals = tuple((start, end) for start, end in intervals)
+    first_interval = intervals[0] if intervals else (None, None)
+    final_rt = final_robot_target.copy()
+    final_rr = final_robot_robot.copy()
+    final_rt.setflags(write=False)
+    final_rr.setflags(write=False)
+    return Phases(
+        gathering_end=gathering_end,
+        obstacle_start=first_interval[0],
+        obstacle_end=first_interval[1],
+        deployment_start=deployment_start,
+        deployment_end=deployment_end,
+        obstacle_intervals=intervals,
+        min_robot_robot=min_robot_robot,
+        min_robot_obstacle=min_robot_obstacle,
+        final_robot_target=final_rt,
+        final_robot_robot=final_rr,
+        events=tuple(sorted(events, key=lambda e: (e.time, _KIND_RANK[e.kind]))),
+    )
 
 
 def _first_true(mask: NDArray[np.bool_]) -> int | None:
@@ -515,7 +315,7 @@ def phases_from_trajectory(
     target: ArrayLike,
     obstacles: ArrayLike,
     *,
-    repulsion_radius: float,
+    d_lim_obstacle: float,
     desired_distance: float = 5.0,
     gathering_tolerance: float = 0.1,
     gathering_window: float = 0.01,
@@ -524,15 +324,16 @@ def phases_from_trajectory(
 ) -> Phases:
     """Phases and metrics of a whole recorded trajectory, vectorised over time.
 
-    Gives exactly the same :class:`Phases` (same floats) as :class:`PhaseTracker` fed the same
-    samples, through different code (boolean masks and run edges).
+    Gives exactly the same :class:`Phases` (same floats) as
+    :class:`~mjswarm.analysis.tracker.PhaseTracker` fed the same samples, through different code
+    (boolean masks and run edges).
 
     Args:
         t: Sample times ``(T,)`` [s], strictly increasing, ``T >= 1``.
         pos: Robot positions ``(T, N, 2)`` [m], ``N >= 1``.
         target: Target position ``(2,)`` [m].
         obstacles: Obstacle positions ``(M, 2)`` [m], ``M`` may be 0.
-        repulsion_radius: Radius of each obstacle's repulsive region [m].
+        d_lim_obstacle: Radius of each obstacle's repulsive region [m].
         desired_distance: Desired robot–robot distance ``d_des`` [m].
         gathering_tolerance: Half-width of the gathering band around ``d_des`` [m].
         gathering_window: Time the band must hold [s].
@@ -550,12 +351,36 @@ def phases_from_trajectory(
         desired_distance,
         gathering_tolerance,
         gathering_window,
-        repulsion_radius,
+        d_lim_obstacle,
         deploy_distance,
         settle_band,
     )
     target = _check_points("target", target, "(2,)")
     obstacles = _check_points("obstacles", obstacles, "(M, 2)")
+    t, pos = _check_trajectory(t, pos)
+    d_rr, d_ro, d_rt = _trajectory_distances(pos, target, obstacles)
+    events: list[PhaseEvent] = []
+    gathering_end = _gathering_end(t, d_rr, d_des, tol, window, events)
+    intervals = _obstacle_intervals(t, d_ro, radius, events) if obstacles.shape[0] else []
+    deployment_start, deployment_end = _deployment(t, d_rt, deploy, band, events)
+    n_pairs = d_rr.shape[1]
+    return _make_phases(
+        gathering_end=gathering_end,
+        intervals=intervals,
+        deployment_start=deployment_start,
+        deployment_end=deployment_end,
+        min_robot_robot=float(d_rr.min()) if n_pairs else math.inf,
+        min_robot_obstacle=float(d_ro.min()) if d_ro.size else math.inf,
+        final_robot_target=d_rt[-1],
+        final_robot_robot=d_rr[-1],
+        events=events,
+    )
+
+
+def _check_trajectory(
+    t: ArrayLike, pos: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``t`` (T,) and ``pos`` (T, N, 2) as float arrays, or a ValueError naming the problem."""
     t = np.asarray(t, dtype=float)
     pos = np.asarray(pos, dtype=float)
     if t.ndim != 1 or t.size < 1:
@@ -566,99 +391,109 @@ def phases_from_trajectory(
         raise ValueError("t must be finite and increase strictly")
     if not np.isfinite(pos).all():
         raise ValueError("pos must be finite")
-    n_samples, n_robots, _ = pos.shape
-    index = np.arange(n_samples)
-    events: list[PhaseEvent] = []
+    return t, pos
 
-    # Distances: full (T, N, N) matrix, then its upper triangle; same floats as the tracker.
+
+def _trajectory_distances(
+    pos: NDArray[np.float64], target: NDArray[np.float64], obstacles: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Robot–robot (T, P), robot–obstacle (T, N, M) and robot–target (T, N) distances [m].
+
+    The full (T, N, N) difference matrix, then its upper triangle: row-major order is
+    ``np.triu_indices(N, 1)`` order, and the floats are the tracker's (``p_i - p_x``, then
+    ``sqrt(dx*dx + dy*dy)``).
+    """
+    n_robots = pos.shape[1]
     full = pos[:, :, None, :] - pos[:, None, :, :]
     upper = np.triu(np.ones((n_robots, n_robots), dtype=bool), k=1)
-    pair = full[:, upper]  # (T, P, 2), row-major = triu_indices order
+    pair = full[:, upper]  # (T, P, 2)
     d_rr = np.sqrt(pair[..., 0] * pair[..., 0] + pair[..., 1] * pair[..., 1])
     rel = pos[:, :, None, :] - obstacles[None, None, :, :]
-    d_ro = np.sqrt(rel[..., 0] * rel[..., 0] + rel[..., 1] * rel[..., 1])  # (T, N, M)
+    d_ro = np.sqrt(rel[..., 0] * rel[..., 0] + rel[..., 1] * rel[..., 1])
     rel = pos - target
-    d_rt = np.sqrt(rel[..., 0] * rel[..., 0] + rel[..., 1] * rel[..., 1])  # (T, N)
-    n_pairs = d_rr.shape[1]
+    d_rt = np.sqrt(rel[..., 0] * rel[..., 0] + rel[..., 1] * rel[..., 1])
+    return d_rr, d_ro, d_rt
 
-    # Gathering: runs of gathered samples; each sample knows where its run started.
-    gathering_end = None
+
+def _gathering_end(
+    t: NDArray[np.float64],
+    d_rr: NDArray[np.float64],
+    d_des: float,
+    tol: float,
+    window: float,
+    events: list[PhaseEvent],
+) -> float | None:
+    """End of gathering from the runs of gathered samples (each knows where its run started)."""
+    n_pairs = d_rr.shape[1]
     if n_pairs == 0:
         gathering_end = float(t[0])
         events.append(
             PhaseEvent(gathering_end, "gathering_end", _detail_gathering(0, 0.0, d_des, tol))
         )
-    else:
-        dev = np.abs(d_rr - d_des)
-        gathered = (dev <= tol).all(axis=1)
-        starts = gathered & ~np.concatenate([[False], gathered[:-1]])
-        run_start = np.maximum.accumulate(np.where(starts, index, 0))
-        closes = gathered & (t - t[run_start] >= window - TIME_TOL)
-        k = _first_true(closes)
-        if k is not None:
-            gathering_end = float(t[k])
-            detail = _detail_gathering(n_pairs, float(dev[k].max()), d_des, tol)
-            events.append(PhaseEvent(gathering_end, "gathering_end", detail))
+        return gathering_end
+    dev = np.abs(d_rr - d_des)
+    gathered = (dev <= tol).all(axis=1)
+    starts = gathered & ~np.concatenate([[False], gathered[:-1]])
+    run_start = np.maximum.accumulate(np.where(starts, np.arange(t.size), 0))
+    closes = gathered & (t - t[run_start] >= window - TIME_TOL)
+    k = _first_true(closes)
+    if k is None:
+        return None
+    gathering_end = float(t[k])
+    detail = _detail_gathering(n_pairs, float(dev[k].max()), d_des, tol)
+    events.append(PhaseEvent(gathering_end, "gathering_end", detail))
+    return gathering_end
 
-    # Obstacle avoidance: rising and falling edges of the "some robot inside" mask.
+
+def _obstacle_intervals(
+    t: NDArray[np.float64],
+    d_ro: NDArray[np.float64],
+    radius: float,
+    events: list[PhaseEvent],
+) -> list[tuple[float, float | None]]:
+    """Avoidance intervals from the rising and falling edges of the "some robot inside" mask."""
+    n_obstacles = d_ro.shape[2]
+    inside = (d_ro < radius).any(axis=(1, 2))
+    edges = np.diff(inside.astype(np.int8), prepend=np.int8(0))
+    rises = np.flatnonzero(edges == 1)
+    falls = np.flatnonzero(edges == -1)
     intervals: list[tuple[float, float | None]] = []
-    if obstacles.shape[0]:
-        inside = (d_ro < radius).any(axis=(1, 2))
-        edges = np.diff(inside.astype(np.int8), prepend=np.int8(0))
-        rises = np.flatnonzero(edges == 1)
-        falls = np.flatnonzero(edges == -1)
-        for n, k in enumerate(rises):
-            flat = int(np.argmin(d_ro[k]))
-            robot, obstacle = divmod(flat, obstacles.shape[0])
-            detail = _detail_obstacle_start(
-                robot, obstacle, float(d_ro[k, robot, obstacle]), radius
-            )
-            events.append(PhaseEvent(float(t[k]), "obstacle_start", detail))
-            end = None
-            if n < falls.size:
-                end = float(t[falls[n]])
-                events.append(
-                    PhaseEvent(
-                        end, "obstacle_end", _detail_obstacle_end(float(d_ro[falls[n]].min()))
-                    )
-                )
-            intervals.append((float(t[k]), end))
+    for n, k in enumerate(rises):
+        flat = int(np.argmin(d_ro[k]))
+        robot, obstacle = divmod(flat, n_obstacles)
+        detail = _detail_obstacle_start(robot, obstacle, float(d_ro[k, robot, obstacle]), radius)
+        events.append(PhaseEvent(float(t[k]), "obstacle_start", detail))
+        end = None
+        if n < falls.size:
+            end = float(t[falls[n]])
+            detail = _detail_obstacle_end(float(d_ro[falls[n]].min()))
+            events.append(PhaseEvent(end, "obstacle_end", detail))
+        intervals.append((float(t[k]), end))
+    return intervals
 
-    # Deployment: first approach, then the last stretch that stays in the band.
-    deployment_start = deployment_end = None
+
+def _deployment(
+    t: NDArray[np.float64],
+    d_rt: NDArray[np.float64],
+    deploy: float,
+    band: float,
+    events: list[PhaseEvent],
+) -> tuple[float | None, float | None]:
+    """Deployment start (first approach) and end (start of the last stretch in the band)."""
     k_start = _first_true((d_rt <= deploy).any(axis=1))
-    if k_start is not None:
-        deployment_start = float(t[k_start])
-        robot = int(np.argmin(d_rt[k_start]))
-        detail = _detail_deployment_start(robot, float(d_rt[k_start, robot]), deploy)
-        events.append(PhaseEvent(deployment_start, "deployment_start", detail))
-        final = d_rt[-1]
-        settled = (np.abs(d_rt - final) <= band * final).all(axis=1)
-        settled_to_end = np.logical_and.accumulate(settled[::-1])[::-1]
-        k_end = _first_true(settled_to_end & (index >= k_start))
-        deployment_end = float(t[k_end])
-        events.append(
-            PhaseEvent(deployment_end, "deployment_end", _detail_deployment_end(final, band))
-        )
-
-    final_rt = d_rt[-1].copy()
-    final_rr = d_rr[-1].copy()
-    final_rt.setflags(write=False)
-    final_rr.setflags(write=False)
-    first_interval = intervals[0] if intervals else (None, None)
-    return Phases(
-        gathering_end=gathering_end,
-        obstacle_start=first_interval[0],
-        obstacle_end=first_interval[1],
-        deployment_start=deployment_start,
-        deployment_end=deployment_end,
-        obstacle_intervals=tuple(intervals),
-        min_robot_robot=float(d_rr.min()) if n_pairs else math.inf,
-        min_robot_obstacle=float(d_ro.min()) if d_ro.size else math.inf,
-        final_robot_target=final_rt,
-        final_robot_robot=final_rr,
-        events=_sorted_events(events),
-    )
+    if k_start is None:
+        return None, None
+    deployment_start = float(t[k_start])
+    robot = int(np.argmin(d_rt[k_start]))
+    detail = _detail_deployment_start(robot, float(d_rt[k_start, robot]), deploy)
+    events.append(PhaseEvent(deployment_start, "deployment_start", detail))
+    final = d_rt[-1]
+    settled = (np.abs(d_rt - final) <= band * final).all(axis=1)
+    settled_to_end = np.logical_and.accumulate(settled[::-1])[::-1]
+    k_end = _first_true(settled_to_end & (np.arange(t.size) >= k_start))
+    deployment_end = float(t[k_end])
+    events.append(PhaseEvent(deployment_end, "deployment_end", _detail_deployment_end(final, band)))
+    return deployment_start, deployment_end
 
 
 def phase_at(phases: Phases, t: ArrayLike) -> NDArray[np.int8]:
@@ -672,7 +507,8 @@ def phase_at(phases: Phases, t: ArrayLike) -> NDArray[np.int8]:
     gathering → travel → avoidance → deployment → deployed.
 
     Args:
-        phases: Result of :class:`PhaseTracker` or :func:`phases_from_trajectory`.
+        phases: Result of :class:`~mjswarm.analysis.tracker.PhaseTracker` or
+            :func:`phases_from_trajectory`.
         t: Times ``(T,)`` [s], usually the sample times of the run.
 
     Returns:
@@ -690,3 +526,14 @@ def phase_at(phases: Phases, t: ArrayLike) -> NDArray[np.int8]:
     if phases.deployment_end is not None:
         labels[t >= phases.deployment_end] = DEPLOYED
     return labels
+
+
+def __getattr__(name: str):
+    # PhaseTracker lives in mjswarm.analysis.tracker, which imports this module's definitions;
+    # importing it lazily keeps ``from mjswarm.analysis.phases import PhaseTracker`` working
+    # without an import cycle.
+    if name == "PhaseTracker":
+        from mjswarm.analysis.tracker import PhaseTracker
+
+        return PhaseTracker
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -20,9 +20,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from mjswarm import palette  # noqa: E402
 from mjswarm.output.files import atomic_path  # noqa: E402
 from mjswarm.robot.controllers import SlidingMode, switching_value  # noqa: E402
-from mjswarm.sim.model import robot_color  # noqa: E402
 
 PHASE_SHADES = {  # (start key, end key, colour, label)
     "gathering": (None, "gathering_end", "#9ecae1", "gathering"),
@@ -170,7 +170,7 @@ def _draw_paths(ax, result, *, title: str) -> None:
             plt.Circle(
                 ob.position,
                 s.field.d_lim_obstacle,
-                color="#e6550d",
+                color=palette.rgba(palette.OBSTACLE),
                 alpha=0.12,
                 lw=0,
                 label="repulsive region" if k == 0 else None,
@@ -178,15 +178,16 @@ def _draw_paths(ax, result, *, title: str) -> None:
         )
         ax.plot(*ob.position, "kx", ms=8, mew=2, label="obstacle" if k == 0 else None)
     for i in range(n):
-        colour = robot_color(i, n)
+        colour = palette.rgba(palette.robot_rgb(i))
         label = f"robot {i + 1}" if n <= 10 else None
         ax.plot(tr.pos[:, i, 0], tr.pos[:, i, 1], color=colour, lw=1.3, label=label)
         ax.plot(*tr.pos[0, i], "o", color=colour, ms=5)
         ax.plot(*tr.pos[-1, i], "s", color=colour, ms=5)
-    ax.plot(*s.target.position, "*", color="#31a354", ms=14, label="target")
+    ax.plot(*s.target.position, "*", color=palette.rgba(palette.TARGET), ms=14, label="target")
     d = s.target.deploy_distance
     label = f"deploy distance {d:g} m"
-    circle = plt.Circle(s.target.position, d, fill=False, ls="--", color="#31a354", label=label)
+    target = palette.rgba(palette.TARGET)
+    circle = plt.Circle(s.target.position, d, fill=False, ls="--", color=target, label=label)
     ax.add_patch(circle)
     ax.set(xlabel="x [m]", ylabel="y [m]", title=title)
     ax.set_aspect("equal", adjustable="datalim")
@@ -198,7 +199,6 @@ def plot_run(result, path, *, title: str | None = None) -> str:
     s, tr = result.scenario, result.trajectory
     phases = result.summary()["phases"]
     dist = distance_series(result)
-    n = s.n_robots
     fig, axes = plt.subplots(2, 2, figsize=(12, 9))
     title = title or f"{s.name}: {s.field.kind} + {s.controller.kind}"
     _draw_paths(axes[0, 0], result, title=f"(a) swarm motion — {title}")
@@ -222,7 +222,7 @@ def plot_run(result, path, *, title: str | None = None) -> str:
                     colour = f"C{k % 10}"
                 else:
                     label = f"robot {k + 1}" if k < 10 else None
-                    colour = robot_color(k, n)
+                    colour = palette.rgba(palette.robot_rgb(k))
                 ax.plot(tr.t, series[:, k], color=colour, lw=1.2, label=label)
         for value, label in refs:
             ax.axhline(value, color="k", ls="--", lw=1, label=f"{label} = {value:g} m")

@@ -1,13 +1,25 @@
-"""A small progress display on stderr: a redrawn bar on a terminal, a line every 10 % in logs."""
+"""Progress on stderr (tqdm): a live bar on a terminal, one line per 10 % in logs."""
 
 from __future__ import annotations
 
 import sys
 import time
 
+from tqdm import tqdm
+
+LINE = "{desc}: {percentage:5.1f}%  {elapsed} elapsed, ETA {remaining}{postfix}"
+BAR = "{desc}: {percentage:5.1f}% |{bar:30}| {elapsed} elapsed, ETA {remaining}{postfix}"
+
 
 class Progress:
-    """``with Progress("run paper/pid") as p: p(fraction)`` shows done %, elapsed and ETA."""
+    """``with Progress("run paper/pid") as p: p(fraction, note)`` shows done %, elapsed and ETA.
+
+    Args:
+        label: what is being done, shown first.
+        stream: where to write (default ``sys.stderr``); a live bar if it is a terminal, else a
+            line each time ``fraction`` enters a new tenth.
+        enabled: ``False`` shows nothing (``--quiet``).
+    """
 
     def __init__(self, label: str, *, stream=None, enabled: bool = True):
         self.label = label
@@ -15,32 +27,30 @@ class Progress:
         self.enabled = enabled
         self.tty = getattr(self.stream, "isatty", lambda: False)()
         self.start = time.perf_counter()
+        self._bar: tqdm | None = None
         self._last_decile = -1
 
     def __enter__(self) -> Progress:
         self.start = time.perf_counter()
+        if self.enabled and self.tty:
+            self._bar = tqdm(total=1.0, desc=self.label, file=self.stream, bar_format=BAR)
         return self
 
     def __exit__(self, *exc) -> None:
-        if self.enabled and self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
 
     def __call__(self, fraction: float, note: str = "") -> None:
-        if not self.enabled:
-            return
-        elapsed = time.perf_counter() - self.start
-        eta = elapsed * (1 - fraction) / fraction if fraction > 0 else float("nan")
-        text = f"{self.label}: {100 * fraction:5.1f}%  {elapsed:6.1f} s elapsed, ETA {eta:5.1f} s"
-        if note:
-            text += f"  {note}"
-        if self.tty:
-            bar = "#" * int(30 * fraction)
-            self.stream.write(f"\r[{bar:<30}] {text}")
+        """Report ``fraction`` in [0, 1] of the work done, with an optional ``note``."""
+        if self._bar is not None:
+            self._bar.set_postfix_str(note, refresh=False)
+            self._bar.update(fraction - self._bar.n)  # tqdm counts increments; ours is absolute
+        elif self.enabled and not self.tty and int(10 * fraction) > self._last_decile:
+            self._last_decile = int(10 * fraction)
+            elapsed = time.perf_counter() - self.start
+            line = tqdm.format_meter(
+                fraction, 1.0, elapsed, prefix=self.label, postfix=note or None, bar_format=LINE
+            )
+            self.stream.write(line + "\n")
             self.stream.flush()
-        else:
-            decile = int(10 * fraction)
-            if decile > self._last_decile:
-                self._last_decile = decile
-                self.stream.write(text + "\n")
-                self.stream.flush()

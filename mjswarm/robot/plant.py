@@ -15,20 +15,53 @@
   drive, not of the controller, and applies to every controller alike.
 
 All functions take ``(N, 2)`` arrays and float scalars and allocate their result, so the same
-source can be compiled (numba) for C callbacks.
+source can be compiled (numba) for C callbacks. :class:`Plant` holds the parameters (the
+scenario's ``[plant]`` section).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from mjswarm.checks import ConfigError, number
+from mjswarm.robot.jit import jit
 
+
+@dataclass(frozen=True)
+class Plant:
+    """The robot of eq. (1): ``m dv/dt = u - c |v| v`` with force and speed limits."""
+
+    mass: float = 1.0  # [kg]
+    friction: float = 0.01  # c [N s^2/m^2]; k = c |v| (Assumption I: k = |v|/100)
+    max_force: float = 15.0  # [N], norm of the 2-D force (Assumption II)
+    max_speed: float = 25.0  # [m/s] (Assumption II)
+    speed_limit: bool = True  # enforce max_speed (see limit_speed)
+    radius: float = 0.2  # [m] collision sphere of a robot
+
+    def __post_init__(self) -> None:
+        for key in ("mass", "friction", "max_force", "max_speed", "radius"):
+            strict = key != "friction"
+            value = number(f"plant.{key}", getattr(self, key), low=0.0, strict=strict)
+            object.__setattr__(self, key, value)
+        if not isinstance(self.speed_limit, bool):
+            raise ConfigError(f"plant.speed_limit must be true or false, got {self.speed_limit!r}")
+
+    def pack(self) -> tuple[float, float, float, float, float]:
+        """``(friction, mass, max_force, max_speed, speed_limit)`` for the compiled law."""
+        limits = (self.max_force, self.max_speed, float(self.speed_limit))
+        return (self.friction, self.mass, *limits)
+
+
+@jit
 def friction_force(vel: np.ndarray, friction: float) -> np.ndarray:
     """Quadratic friction ``-c |v| v`` [N] for velocities ``vel`` (N, 2) [m/s]."""
     speed = np.sqrt(vel[:, 0] ** 2 + vel[:, 1] ** 2)
     return -friction * speed[:, None] * vel
 
 
+@jit
 def saturate_norm(u: np.ndarray, max_norm: float) -> np.ndarray:
     """Scale each row of ``u`` (N, 2) down to norm ``max_norm`` if above, keeping direction."""
     norm = np.sqrt(u[:, 0] ** 2 + u[:, 1] ** 2)
@@ -36,6 +69,7 @@ def saturate_norm(u: np.ndarray, max_norm: float) -> np.ndarray:
     return u * scale[:, None]
 
 
+@jit
 def limit_speed(
     u: np.ndarray,
     vel: np.ndarray,
@@ -76,6 +110,7 @@ def limit_speed(
     return u * lam[:, None]
 
 
+@jit
 def drive_force(
     u: np.ndarray,
     vel: np.ndarray,

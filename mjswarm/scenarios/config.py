@@ -34,26 +34,27 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mjswarm.checks import ConfigError, _choice, _finite, _point  # noqa: F401
+from mjswarm.checks import ConfigError, number, point
+from mjswarm.robot import kinds
+from mjswarm.robot.controllers import PID
+from mjswarm.robot.fields import Elkilany2020
+from mjswarm.robot.plant import Plant
 
-
-@dataclass(frozen=True)
-class Plant:
-    """The robot of eq. (1): ``m dv/dt = u - c |v| v`` with force and speed limits."""
-
-    mass: float = 1.0  # [kg]
-    friction: float = 0.01  # c [N s^2/m^2]; k = c |v| (Assumption I: k = |v|/100)
-    max_force: float = 15.0  # [N], norm of the 2-D force (Assumption II)
-    max_speed: float = 25.0  # [m/s] (Assumption II)
-    speed_limit: bool = True  # enforce max_speed (see mjswarm.robot.plant.limit_speed)
-    radius: float = 0.2  # [m] collision sphere of a robot
-
-    def __post_init__(self) -> None:
-        _finite("plant.mass", self.mass, low=0.0)
-        _finite("plant.friction", self.friction, low=0.0, strict=False)
-        _finite("plant.max_force", self.max_force, low=0.0)
-        _finite("plant.max_speed", self.max_speed, low=0.0)
-        _finite("plant.radius", self.radius, low=0.0)
+__all__ = [
+    "ConfigError",
+    "Formation",
+    "Obstacle",
+    "Plant",
+    "Robots",
+    "Scenario",
+    "Target",
+    "apply_overrides",
+    "load_toml",
+    "parse_override",
+    "scenario_from_dict",
+    "scenario_to_dict",
+    "set_values",
+]
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,7 @@ class Robots:
             raise ConfigError(
                 f"robots.initial must list at least 1 robot position [x, y], got {self.initial!r}"
             )
-        pts = tuple(_point(f"robots.initial[{i}]", p) for i, p in enumerate(self.initial))
+        pts = tuple(point(f"robots.initial[{i}]", p) for i, p in enumerate(self.initial))
         object.__setattr__(self, "initial", pts)
 
 
@@ -79,8 +80,8 @@ class Target:
     deploy_distance: float = 2.88  # [m] distance at which deployment starts
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "position", _point("target.position", self.position))
-        _finite("target.deploy_distance", self.deploy_distance, low=0.0)
+        object.__setattr__(self, "position", point("target.position", self.position))
+        number("target.deploy_distance", self.deploy_distance, low=0.0)
 
 
 @dataclass(frozen=True)
@@ -89,8 +90,8 @@ class Obstacle:
     radius: float = 0.1  # [m] radius of the physical post (collisions)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "position", _point("obstacles[].position", self.position))
-        _finite("obstacles[].radius", self.radius, low=0.0)
+        object.__setattr__(self, "position", point("obstacles[].position", self.position))
+        number("obstacles[].radius", self.radius, low=0.0)
 
 
 @dataclass(frozen=True)
@@ -101,75 +102,20 @@ class Formation:
     settle_band: float = 0.02  # relative band for the end of deployment
 
     def __post_init__(self) -> None:
-        _finite("formation.desired_distance", self.desired_distance, low=0.0)
-        _finite("formation.gathering_tolerance", self.gathering_tolerance, low=0.0)
-        _finite("formation.gathering_window", self.gathering_window, low=0.0)
-        _finite("formation.settle_band", self.settle_band, low=0.0)
-
-
-FIELD_KINDS = ("elkilany2020", "merheb2018")
-MERHEB_VARIANTS = ("gazi_passino", "printed")
-
-
-@dataclass(frozen=True)
-class Field:
-    """Potential field parameters. ``elkilany2020`` uses the ``d_lim_*`` keys, ``merheb2018`` the
-    gains ``beta, alpha, b, c, c_obstacle``; ``d_lim_obstacle`` is also the repulsive region used
-    by phase tracking for both."""
-
-    kind: str = "elkilany2020"
-    d_lim_target: float = 5.0  # [m]
-    d_lim_obstacle: float = 5.752  # [m]
-    sensing_range: float = math.inf  # [m] neighbours/obstacles farther than this are not sensed
-    variant: str = "gazi_passino"  # merheb2018 reading of eqs. 4 and 6
-    beta: float = 1.0
-    alpha: float = 100.0
-    b: float = 1.0
-    c: float = 37.66
-    c_obstacle: float = 8.0
-
-    def __post_init__(self) -> None:
-        _choice("field.kind", self.kind, FIELD_KINDS)
-        _choice("field.variant", self.variant, MERHEB_VARIANTS)
-        _finite("field.d_lim_target", self.d_lim_target, low=0.0)
-        _finite("field.d_lim_obstacle", self.d_lim_obstacle, low=0.0)
-        if not (isinstance(self.sensing_range, int | float) and self.sensing_range > 0):
-            raise ConfigError(
-                f"field.sensing_range must be a number > 0 (inf = unlimited), "
-                f"got {self.sensing_range!r}"
-            )
-        for key in ("beta", "alpha", "b", "c", "c_obstacle"):
-            _finite(f"field.{key}", getattr(self, key), low=0.0, strict=key in ("c", "c_obstacle"))
-
-
-CONTROLLER_KINDS = ("pid", "smc")
-
-
-@dataclass(frozen=True)
-class Controller:
-    """Speed controller: ``pid`` (eq. 13) or ``smc`` (eqs. 14-21). Defaults are the paper's
-    choices for the swarm: PID (8, 5, 0.5) and the SMC of eq. (21)."""
-
-    kind: str = "pid"
-    kp: float = 8.0
-    ki: float = 5.0
-    kd: float = 0.5
-    derivative: str = "difference"
-    derivative_start: str = "zero"
-    derivative_tau: float = 0.01
-    surface: int = 1
-    switching: str = "fraction"
-    k_sw: float = 2.0
-    omega: float = 0.5
-    gamma: float = 2.0
-    switching_norm: str = "euclidean"
-
-    def __post_init__(self) -> None:
-        _choice("controller.kind", self.kind, CONTROLLER_KINDS)
+        number("formation.desired_distance", self.desired_distance, low=0.0)
+        number("formation.gathering_tolerance", self.gathering_tolerance, low=0.0)
+        number("formation.gathering_window", self.gathering_window, low=0.0)
+        number("formation.settle_band", self.settle_band, low=0.0)
 
 
 @dataclass(frozen=True)
 class Scenario:
+    """One run: the swarm, its surroundings, and the kinds of its on-board loop.
+
+    ``field`` and ``controller`` are the parameters of registered kinds
+    (:mod:`mjswarm.robot.kinds`), selected in a file by their ``kind`` key.
+    """
+
     name: str = "paper"
     duration: float = 80.0  # [s]
     timestep: float = 0.001  # [s]
@@ -179,12 +125,12 @@ class Scenario:
     target: Target = dataclasses.field(default_factory=Target)
     obstacles: tuple[Obstacle, ...] = (Obstacle(),)
     formation: Formation = dataclasses.field(default_factory=Formation)
-    field: Field = dataclasses.field(default_factory=Field)
-    controller: Controller = dataclasses.field(default_factory=Controller)
+    field: Any = dataclasses.field(default_factory=Elkilany2020)  # a registered field kind
+    controller: Any = dataclasses.field(default_factory=PID)  # a registered controller kind
 
     def __post_init__(self) -> None:
-        _finite("duration", self.duration, low=0.0)
-        _finite("timestep", self.timestep, low=0.0)
+        number("duration", self.duration, low=0.0)
+        number("timestep", self.timestep, low=0.0)
         n_steps = self.duration / self.timestep
         if abs(n_steps - round(n_steps)) > 1e-6 * max(1.0, n_steps):
             raise ConfigError(
@@ -194,14 +140,9 @@ class Scenario:
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
             raise ConfigError(f"seed must be an integer, got {self.seed!r}")
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        for family in kinds.FAMILIES:  # the kinds validated themselves when they were built
+            kinds.of(getattr(self, family))
         _check_geometry(self)
-        from mjswarm.studies.run import (  # validates their parameters
-            make_field,
-            make_speed_controller,
-        )
-
-        make_field(self)
-        make_speed_controller(self)
 
     @property
     def n_robots(self) -> int:
@@ -244,13 +185,12 @@ def _check_geometry(s: Scenario) -> None:
 
 # --- loading -----------------------------------------------------------------------------------
 
+DEFAULT_KINDS = {"field": Elkilany2020().kind, "controller": PID().kind}
 _SECTIONS = {
     "robots": Robots,
     "plant": Plant,
     "target": Target,
     "formation": Formation,
-    "field": Field,
-    "controller": Controller,
 }
 
 
@@ -267,6 +207,15 @@ def _build(cls: type, table: Any, prefix: str) -> Any:
             raise ConfigError(f"unknown key {where!r}; allowed here: {allowed}")
         kwargs[key] = _coerce(where, hints[key], value)
     return cls(**kwargs)
+
+
+def _build_kind(family: str, table: Any) -> Any:
+    """A ``[field]`` or ``[controller]`` table as the parameters of the kind it names (the
+    default kind when it names none)."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{family} must be a table, got {table!r}")
+    default = DEFAULT_KINDS[family]
+    return _build(kinds.get(family, table.get("kind", default)).params, table, family)
 
 
 def _coerce(where: str, hint: Any, value: Any) -> Any:
@@ -303,6 +252,8 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
             raise ConfigError(f"unknown key {key!r}; allowed: {', '.join(sorted(top))}")
         if key in _SECTIONS:
             kwargs[key] = _build(_SECTIONS[key], value, key)
+        elif key in kinds.FAMILIES:
+            kwargs[key] = _build_kind(key, value)
         elif key == "obstacles":
             if not isinstance(value, list):
                 raise ConfigError(f"obstacles must be an array of tables, got {value!r}")
@@ -318,8 +269,9 @@ def scenario_to_dict(s: Scenario) -> dict[str, Any]:
     """The inverse of :func:`scenario_from_dict` (plain lists and floats; inf stays inf)."""
 
     def plain(x: Any) -> Any:
-        if dataclasses.is_dataclass(x):
-            return {f.name: plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
+        if dataclasses.is_dataclass(x):  # None: "not set" (e.g. the SMC's plant model)
+            values = {f.name: getattr(x, f.name) for f in dataclasses.fields(x)}
+            return {k: plain(v) for k, v in values.items() if v is not None}
         if isinstance(x, tuple | list):
             return [plain(v) for v in x]
         return x

@@ -10,14 +10,15 @@ robot i owns ``qpos[2i:2i+2]``, ``qvel[2i:2i+2]`` and ``ctrl[2i:2i+2]``.
 
 from __future__ import annotations
 
-import colorsys
 from importlib import resources
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from mjswarm import palette
 from mjswarm.scenarios.config import Scenario
+from mjswarm.sim.callbacks import installed_callbacks
 
 KEYFRAME = "initial"
 
@@ -30,12 +31,6 @@ def model_path(name: str) -> str:
         return str(resources.files("mjswarm.models").joinpath(name))
     except ModuleNotFoundError:
         return str(Path(__file__).resolve().parents[2] / "models" / name)
-
-
-def robot_color(i: int, n: int) -> tuple[float, float, float, float]:
-    """A distinct, saturated colour for robot ``i`` of ``n`` (RGBA in [0, 1])."""
-    r, g, b = colorsys.hsv_to_rgb((0.6 + i / max(n, 1)) % 1.0, 0.75, 0.9)
-    return (r, g, b, 1.0)
 
 
 def build_spec(scenario: Scenario) -> mujoco.MjSpec:
@@ -54,7 +49,7 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     for i in range(n):
         frame = arena.worldbody.add_frame()
         arena.attach(robot, frame=frame, prefix=f"robot{i}/")
-        arena.geom(f"robot{i}/shell").rgba = robot_color(i, n)
+        arena.geom(f"robot{i}/shell").rgba = palette.rgba(palette.robot_rgb(i))
 
     obstacle = mujoco.MjSpec.from_file(model_path("obstacle.xml"))
     for j, ob in enumerate(scenario.obstacles):
@@ -62,10 +57,14 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
         arena.attach(obstacle, frame=frame, prefix=f"obstacle{j}/")
         arena.geom(f"obstacle{j}/post").size[0] = ob.radius
         arena.geom(f"obstacle{j}/region").size[0] = scenario.field.d_lim_obstacle
+        arena.geom(f"obstacle{j}/post").rgba = palette.rgba(palette.OBSTACLE)
+        arena.geom(f"obstacle{j}/region").rgba = palette.rgba(palette.REGION)
 
     target = mujoco.MjSpec.from_file(model_path("target.xml"))
     frame = arena.worldbody.add_frame(pos=[*scenario.target.position, 0.0])
     arena.attach(target, frame=frame, prefix="target/")
+    for name in ("pad", "pole"):
+        arena.geom(f"target/{name}").rgba = palette.rgba(palette.TARGET)
 
     qpos = np.asarray(scenario.robots.initial, dtype=float).ravel()
     arena.add_key(name=KEYFRAME, qpos=qpos, qvel=np.zeros_like(qpos), ctrl=np.zeros_like(qpos))
@@ -82,8 +81,6 @@ def build_model(scenario: Scenario) -> mujoco.MjModel:
 
 def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
     """``spec.compile()`` with MuJoCo's global callbacks lifted for its duration."""
-    from mjswarm.sim.simulation import installed_callbacks
-
     with installed_callbacks(None, None):
         return spec.compile()
 

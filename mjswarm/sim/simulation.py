@@ -4,9 +4,9 @@
 * ``mjcb_control`` is each robot's on-board loop: it reads the robot's own position and velocity,
   asks the reference source (a potential field, or a fixed step) for ``v_ref`` and its time
   derivative, runs the speed controller and writes the drive force (saturated, speed-limited:
-  :func:`mjswarm.robot.plant.drive_force`) into ``ctrl``. That loop is a *control law*: either composed
-  here from a reference source and a controller object (any Python objects; the NumPy backend),
-  or given whole, e.g. the compiled :class:`mjswarm.robot.compiled.KernelLaw` (the numba backend).
+  :func:`mjswarm.robot.plant.drive_force`) into ``ctrl``. That loop is a *control law*: either
+  composed here from a reference source and a controller object (any Python objects; the NumPy
+  backend), or given whole, e.g. the compiled :class:`mjswarm.robot.law.Law` (the numba backend).
 
 MuJoCo calls both callbacks from ``mj_forward`` too, so the controller is a pure function of
 (state, inputs); its new state is committed only when ``data.time`` has moved on, which makes a
@@ -20,18 +20,28 @@ force computed from it (applied over ``[t_k, t_k + dt]``).
 
 from __future__ import annotations
 
-import contextlib
 import math
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
 from typing import Protocol
 
 import mujoco
 import numpy as np
 
-from mjswarm.robot.plant import drive_force, friction_force
-from mjswarm.scenarios.config import Plant
+from mjswarm.robot.controllers.common import SpeedController
+from mjswarm.robot.plant import Plant, drive_force, friction_force
+from mjswarm.sim.callbacks import installed_callbacks
 from mjswarm.sim.model import initial_data
+from mjswarm.sim.trajectory import SimulationError, Trajectory
+
+__all__ = [
+    "ComposedLaw",
+    "ConstantForce",
+    "Simulation",
+    "SimulationError",
+    "Trajectory",
+    "installed_callbacks",
+    "zero_reference",
+]
 
 DIVERGENCE_LIMIT = 1e6  # [m], [m/s]: a robot farther or faster than this has diverged
 _BAD_STATE = [  # MuJoCo warnings after which it silently resets state or zeroes controls
@@ -43,26 +53,10 @@ _BAD_STATE = [  # MuJoCo warnings after which it silently resets state or zeroes
 _BAD_STATE_INDEX = np.array(_BAD_STATE)
 
 
-class SimulationError(RuntimeError):
-    """A run that could not finish; ``partial`` holds the trajectory up to the failure."""
-
-    def __init__(self, message: str, partial: Trajectory | None = None):
-        super().__init__(message)
-        self.partial = partial
-
-
 class ReferenceSource(Protocol):
     def __call__(self, t: float, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reference velocities (N, 2) [m/s] and their time derivatives (N, 2) [m/s^2]."""
         ...
-
-
-class SpeedController(Protocol):
-    def initial_state(self, n_robots: int) -> np.ndarray: ...
-
-    def force(
-        self, state: np.ndarray, vel: np.ndarray, v_ref: np.ndarray, dv_ref: np.ndarray, dt: float
-    ) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 class ControlLaw(Protocol):
@@ -91,66 +85,6 @@ class ChunkObserver(Protocol):
         """Samples ``lo:hi`` of ``traj`` are final (called every ``chunk`` samples and at the
         end, also when the run fails)."""
         ...
-
-
-@dataclass
-class Trajectory:
-    """Samples of one run; time is axis 0. Units: s, m, m/s, N."""
-
-    t: np.ndarray  # (T,)
-    pos: np.ndarray  # (T, N, 2)
-    vel: np.ndarray  # (T, N, 2)
-    v_ref: np.ndarray  # (T, N, 2) reference velocity
-    u: np.ndarray  # (T, N, 2) applied drive force (after saturation and speed limit)
-    collisions: list[tuple[float, str, str]] = field(default_factory=list)  # onset time, geoms
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    def head(self, n: int) -> Trajectory:
-        """The first ``n`` samples (used for partial results of a failed run)."""
-        return Trajectory(
-            self.t[:n], self.pos[:n], self.vel[:n], self.v_ref[:n], self.u[:n], self.collisions
-        )
-
-    def save(self, path: str, **extra: float) -> None:
-        """Write the arrays (and any ``extra`` scalars) to a compressed ``.npz``."""
-        np.savez_compressed(
-            path, t=self.t, pos=self.pos, vel=self.vel, v_ref=self.v_ref, u=self.u,
-            collision_times=np.array([c[0] for c in self.collisions], dtype=float),
-            collision_geoms=np.array([c[1:] for c in self.collisions], dtype=str).reshape(-1, 2),
-            **extra,
-        )  # fmt: skip
-
-    @classmethod
-    def load(cls, path: str) -> tuple[Trajectory, dict[str, float]]:
-        """Read a file written by :meth:`save`: the trajectory and its ``extra`` scalars."""
-        with np.load(path) as z:
-            traj = cls(z["t"], z["pos"], z["vel"], z["v_ref"], z["u"])
-            traj.collisions = [
-                (float(t), str(g1), str(g2))
-                for t, (g1, g2) in zip(z["collision_times"], z["collision_geoms"], strict=True)
-            ]
-            names = set(z.files) - {"t", "pos", "vel", "v_ref", "u", "collision_times",
-                                    "collision_geoms"}  # fmt: skip
-            extra = {name: float(z[name]) for name in names}
-        return traj, extra
-
-
-@contextlib.contextmanager
-def installed_callbacks(
-    control: Callable | None = None, passive: Callable | None = None
-) -> Iterator[None]:
-    """Install MuJoCo's global control and passive callbacks for the duration of a block and
-    restore whatever was installed before, also when the block raises."""
-    previous = (mujoco.get_mjcb_control(), mujoco.get_mjcb_passive())
-    mujoco.set_mjcb_control(control)
-    mujoco.set_mjcb_passive(passive)
-    try:
-        yield
-    finally:
-        mujoco.set_mjcb_control(previous[0])
-        mujoco.set_mjcb_passive(previous[1])
 
 
 class ConstantForce:
@@ -205,7 +139,7 @@ class Simulation:
         reference: the reference source (field or step), called inside ``mjcb_control``.
         controller: the speed controller.
         law: instead of ``reference`` and ``controller``, the whole control law (e.g. the
-            compiled :class:`mjswarm.robot.compiled.KernelLaw` of :func:`mjswarm.studies.run.make_simulation`
+            compiled :class:`mjswarm.robot.law.Law` of :func:`mjswarm.studies.run.make_law`
             with ``backend="numba"``), which also gives the passive callback its friction.
         duration: simulated time [s]; must be a whole number of ``model.opt.timestep``.
         observers: objects with ``update(t, pos)`` fed every sample (e.g. the phase tracker).
@@ -239,9 +173,6 @@ class Simulation:
         if law is not None and (reference is not None or controller is not None):
             raise TypeError("Simulation takes either a reference and a controller, or a law")
         self.model = model
-        self.plant = plant
-        self.reference = reference
-        self.controller = controller
         self.law = law if law is not None else ComposedLaw(plant, reference, controller)
         self.dt = float(model.opt.timestep)
         n_steps = duration / self.dt

@@ -23,91 +23,52 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from mjswarm.analysis.phases import Phases, PhaseTracker, phases_from_trajectory
-from mjswarm.robot import compiled, fields
-from mjswarm.robot.controllers import make_controller
+from mjswarm.analysis.phases import EVENT_KINDS, Phases, PhaseTracker, phases_from_trajectory
+from mjswarm.robot import law
+from mjswarm.robot.fields import clip_speed
 from mjswarm.scenarios.config import ConfigError, Scenario
+from mjswarm.sim import compiled
 from mjswarm.sim.model import build_model
-from mjswarm.sim.simulation import ChunkObserver, SampleObserver, Simulation, Trajectory
+from mjswarm.sim.simulation import (
+    ChunkObserver,
+    ComposedLaw,
+    SampleObserver,
+    Simulation,
+    Trajectory,
+)
 
 BACKENDS = compiled.BACKENDS  # ("numba", "numpy")
 
 
-def default_backend() -> str:
-    """``"numba"`` if numba imports, else ``"numpy"`` (no error: numba is optional)."""
+def default_backend(scenario: Scenario | None = None) -> str:
+    """``"numba"`` if numba imports (and, given a scenario, both its kinds have compiled
+    kernels), else ``"numpy"``: no error, numba is optional."""
+    if scenario is not None and not law.compiled(scenario.field, scenario.controller):
+        return "numpy"
     return "numba" if compiled.available() else "numpy"
 
 
-def check_backend(backend: str | None) -> str:
+def check_backend(backend: str | None, scenario: Scenario | None = None) -> str:
     """The backend to use: ``None`` means :func:`default_backend`.
 
     Raises:
-        ConfigError: an unknown backend, or ``"numba"`` without numba installed.
+        ConfigError: an unknown backend, ``"numba"`` without numba installed, or ``"numba"``
+            for a kind that has no compiled kernel.
     """
     if backend is None:
-        return default_backend()
+        return default_backend(scenario)
     if backend not in BACKENDS:
         names = ", ".join(repr(b) for b in BACKENDS)
         raise ConfigError(f"backend must be one of {names}, got {backend!r}")
     if backend == "numba" and not compiled.available():
         raise ConfigError("backend 'numba' needs the numba package, which does not import here")
-    return backend
-
-
-def controller_params(scenario: Scenario) -> dict[str, Any]:
-    """The keyword arguments of the scenario's controller (only those its kind takes)."""
-    c = scenario.controller
-    if c.kind == "pid":
-        return {
-            "kp": c.kp,
-            "ki": c.ki,
-            "kd": c.kd,
-            "derivative": c.derivative,
-            "derivative_start": c.derivative_start,
-            "derivative_tau": c.derivative_tau,
-        }
-    return {
-        "surface": c.surface,
-        "switching": c.switching,
-        "k_sw": c.k_sw,
-        "omega": c.omega,
-        "gamma": c.gamma,
-        "switching_norm": c.switching_norm,
-        "friction": scenario.plant.friction,
-        "mass": scenario.plant.mass,
-    }
-
-
-def make_speed_controller(scenario: Scenario):
-    try:
-        return make_controller(scenario.controller.kind, **controller_params(scenario))
-    except (ValueError, TypeError) as e:
-        raise ConfigError(str(e)) from None
-
-
-def make_field(scenario: Scenario):
-    """The scenario's potential field object (validated)."""
-    f, d_des = scenario.field, scenario.formation.desired_distance
-    try:
-        if f.kind == "elkilany2020":
-            return fields.Elkilany2020(
-                d_des=d_des,
-                d_lim_target=f.d_lim_target,
-                d_lim_obstacle=f.d_lim_obstacle,
-                sensing_range=f.sensing_range,
+    if backend == "numba" and scenario is not None:
+        if not law.compiled(scenario.field, scenario.controller):
+            raise ConfigError(
+                f"backend 'numba': field {scenario.field.kind!r} or controller "
+                f"{scenario.controller.kind!r} has no compiled kernel; use --backend numpy"
             )
-        return fields.Merheb2018(
-            d_des=d_des,
-            beta=f.beta,
-            alpha=f.alpha,
-            b=f.b,
-            c=f.c,
-            c_obstacle=f.c_obstacle,
-            variant=f.variant,
-            sensing_range=f.sensing_range,
-        )
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
+    return backend
 
 
 def _target(scenario: Scenario) -> np.ndarray:
@@ -119,40 +80,43 @@ def _obstacles(scenario: Scenario) -> np.ndarray:
 
 
 def make_reference(scenario: Scenario) -> Callable:
-    """The reference source for the control callback: the field's ``v_ref`` and its analytic
-    time derivative, clipped to the speed limit (``fields.clip_speed``)."""
-    function, params = compiled.field_kernel(make_field(scenario))
+    """The reference source of the NumPy backend: the field's ``v_ref`` and its analytic time
+    derivative, clipped to the speed limit (``fields.clip_speed``)."""
+    field, d_des = scenario.field, scenario.formation.desired_distance
     target, obstacles = _target(scenario), _obstacles(scenario)
     v_max = scenario.plant.max_speed
 
     def reference(t: float, pos: np.ndarray, vel: np.ndarray):
-        v_ref, dv_ref = function(pos, vel, target, obstacles, *params)
-        return fields.clip_speed(v_ref, dv_ref, v_max)
+        v_ref, dv_ref = field.reference(pos, vel, target, obstacles, d_des=d_des)
+        return clip_speed(v_ref, dv_ref, v_max)
 
     return reference
 
 
-def make_law(scenario: Scenario, backend: str = "numba") -> compiled.KernelLaw:
-    """The scenario's whole control law in one call per step (:class:`compiled.KernelLaw`):
-    field, clipped reference, controller and drive limits, compiled with numba for
-    ``backend="numba"`` (loaded from the disk cache, or compiled now on a cold cache).
+def make_law(scenario: Scenario, backend: str | None = None):
+    """The scenario's whole control law, one call per step: the compiled
+    :class:`~mjswarm.robot.law.Law` (``"numba"``, compiled now or loaded from the disk cache) or
+    the NumPy reference composed of the field, the controller and the drive (``"numpy"``).
 
     Raises:
-        ConfigError: a bad field or controller parameter (as for the NumPy backend).
+        ConfigError: a bad backend (:func:`check_backend`).
     """
-    return compiled.KernelLaw(
-        make_field(scenario),
-        make_speed_controller(scenario),
+    backend = check_backend(backend, scenario)
+    if backend == "numpy":
+        return ComposedLaw(scenario.plant, make_reference(scenario), scenario.controller)
+    return compiled.compiled_law(
+        scenario.field,
+        scenario.controller,
         scenario.plant,
+        scenario.formation.desired_distance,
         _target(scenario),
         _obstacles(scenario),
-        backend=backend,
     )
 
 
 def _phase_params(scenario: Scenario) -> dict[str, float]:
     return {
-        "repulsion_radius": scenario.field.d_lim_obstacle,
+        "d_lim_obstacle": scenario.field.d_lim_obstacle,
         "desired_distance": scenario.formation.desired_distance,
         "gathering_tolerance": scenario.formation.gathering_tolerance,
         "gathering_window": scenario.formation.gathering_window,
@@ -191,22 +155,14 @@ def make_simulation(
     Raises:
         ConfigError: a bad scenario value or backend.
     """
-    backend = check_backend(backend)
-    if backend == "numpy":
-        loop = {
-            "reference": make_reference(scenario),
-            "controller": make_speed_controller(scenario),
-        }
-    else:
-        loop = {"law": make_law(scenario, backend)}
     return Simulation(
         model if model is not None else build_model(scenario),
         plant=scenario.plant,
+        law=make_law(scenario, backend),
         duration=scenario.duration,
         observers=observers,
         chunk_observers=chunk_observers,
         progress=progress,
-        **loop,
     )
 
 
@@ -229,16 +185,7 @@ class RunResult:
             "n_obstacles": len(s.obstacles),
             "duration": s.duration,
             "timestep": s.timestep,
-            "phases": {
-                k: d[k]
-                for k in (
-                    "gathering_end",
-                    "obstacle_start",
-                    "obstacle_end",
-                    "deployment_start",
-                    "deployment_end",
-                )
-            },
+            "phases": {k: d[k] for k in EVENT_KINDS},  # the phase times, in event order
             "final_robot_target": d["final_robot_target"],
             "final_robot_robot": d["final_robot_robot"],
             "min_robot_robot": d["min_robot_robot"],

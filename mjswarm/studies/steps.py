@@ -3,14 +3,14 @@
 One robot in the MuJoCo model, at rest, gets ``v_ref`` stepped from 0 to ``step`` [m/s] along
 one axis at t = 0; the speed controller runs inside ``mjcb_control`` through the same
 :class:`~mjswarm.sim.simulation.Simulation` as the swarm (friction in ``mjcb_passive``, 15 N
-saturation, 25 m/s limit). The metrics are MATLAB ``stepinfo``'s (:mod:`mjswarm.analysis.stepinfo`) with
-``reference = step``, so a steady-state error outside the 2 % band gives NaN as the paper prints.
+saturation, 25 m/s limit). The metrics are MATLAB ``stepinfo``'s
+(:mod:`mjswarm.analysis.stepinfo`) with ``reference = step``, so a steady-state error outside the
+2 % band gives NaN as the paper prints.
 
-Table I cannot be reproduced with the stated plant ``c = 0.01``: the PI (2, 5) row overshoots
-~33 % instead of 7.74 %, and P-only settles (0.12 % error) where the paper prints NaN. With
-``c = 1`` (``k = |v|``, Assumption I's ``/100`` not applied) it comes close, so Table I is
-reported for both plants. Table II does not depend on ``c``: the sliding-mode law cancels the
-friction exactly (its model's ``c`` is the plant's).
+Table I is reported for both plants, the stated ``c = 0.01`` and ``c = 1`` (``k = |v|``,
+Assumption I's ``/100`` not applied), which is the one it fits. Table II does not depend on
+``c``: the sliding-mode law cancels the friction exactly (its model's ``c`` is the plant's). The
+readings and the numbers: ``docs/controllers/pid.md``, ``docs/controllers/smc.md``.
 """
 
 from __future__ import annotations
@@ -203,18 +203,10 @@ def format_tables(rows: list[dict[str, Any]]) -> str:
 
 
 NOTES = """\
-Notes:
-* Table I: the stated plant (c = 0.01) cannot give the printed rows (PI (2, 5) overshoots ~33 %,
-  P-only settles with a 0.1 % error where NaN is printed). With c = 1 (k = |v|, Assumption I's
-  /100 not applied) the rows match within 0.05 s / 0.1 pp, except PID (8, 5, 0) settling
-  (1.70 s vs 1.31 s printed). Table II is unaffected: the SMC law cancels the friction exactly.
-* Table II row 4 (S2, fraction, Omega = 2): overshoot and rise time match, but the response
-  settles at ~4.3 s; the printed 1.46 s repeats row 5's value (likely a copy error).
-* Row 8 prints Omega = 2; its numbers fit Omega = 5, which is used.
-* Horizon 15 s: rows 7 and 8 settle slowly and stepinfo takes y_final from the last sample, so
-  their numbers depend on the horizon. 15 s reproduces both (9.92 / 0 / 5.82 and 6.61 / 8.55 /
-  0.73 against the printed 9.91 / 0 / 5.82 and 6.60 / 8.53 / 0.72); row 7's closed form
-  t(e) = ((1 - e) + Omega ln(1/e)) / k_sw with y_final = 1 gives 10.27 s / 5.89 s, a 20 s
-  horizon 10.22 s / 5.88 s. The other rows do not depend on the horizon.
-* Settling band +-2 %, rise 10-90 %, overshoot in % of the final value (MATLAB stepinfo);
-  step 1 m/s at t = 0, dt = 1 ms, 15 s horizon, in MuJoCo through the real callbacks."""
+Notes (the readings and the numbers behind them: docs/controllers/pid.md, docs/controllers/smc.md):
+* Table I fits c = 1 (k = |v|, Assumption I's /100 not applied), not the stated c = 0.01; its
+  PID (8, 5, 0) settling time grows with the horizon (a 4.5 s record gives the printed 1.31 s).
+* Table II row 4: the printed settling time 1.46 s repeats row 5's; the response settles later.
+* Table II row 8 prints Omega = 2; its numbers fit Omega = 5, which is used.
+* Rows 7 and 8 settle slowly, so their numbers depend on the horizon; 15 s reproduces them.
+* stepinfo: settling band +-2 %, rise 10-90 %, overshoot in % of the final value (last sample)."""

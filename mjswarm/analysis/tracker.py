@@ -1,0 +1,262 @@
+"""Online phase tracker: the phases of Section II.B, fed one sample at a time.
+
+:class:`PhaseTracker` runs inside a simulation loop (an observer of the run) and gives exactly the
+same :class:`~mjswarm.analysis.phases.Phases` (same floats, same events) as the offline
+:func:`~mjswarm.analysis.phases.phases_from_trajectory` on the recorded trajectory, through
+different code: running state instead of boolean masks over the whole record. The definitions of
+the phases and metrics are in :mod:`mjswarm.analysis.phases`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mjswarm.analysis.phases import (
+    TIME_TOL,
+    PhaseEvent,
+    Phases,
+    _check_params,
+    _check_points,
+    _detail_deployment_end,
+    _detail_deployment_start,
+    _detail_gathering,
+    _detail_obstacle_end,
+    _detail_obstacle_start,
+    _make_phases,
+)
+
+__all__ = ["PhaseTracker"]
+
+_INITIAL_CAPACITY = 1024  # rows of the deployment history before the first doubling
+
+
+class PhaseTracker:
+    """Online phase tracker, fed one sample at a time from inside a simulation loop.
+
+    Each :meth:`update` costs O(N² + NM) NumPy work on small arrays. The only state that grows
+    is the robot–target distance history from ``deployment_start`` on (a float array that
+    doubles when full), which ``deployment_end`` needs because the final distances are known
+    only at the end. :meth:`finish` does not change the tracker: it may be called mid-run for a
+    snapshot, and updates may continue after it.
+
+    Args:
+        target: Target position ``(2,)`` [m].
+        obstacles: Obstacle positions ``(M, 2)`` [m], ``M`` may be 0.
+        d_lim_obstacle: Radius of each obstacle's repulsive region [m] (5.752 in the paper
+            scenario).
+        desired_distance: Desired robot–robot distance ``d_des`` [m].
+        gathering_tolerance: Half-width of the gathering band around ``d_des`` [m].
+        gathering_window: Time the band must hold [s].
+        deploy_distance: Robot–target distance that starts deployment [m].
+        settle_band: Relative band around the final robot–target distances that ends
+            deployment.
+
+    Raises:
+        ValueError: On a non-positive or non-finite parameter, or badly shaped points.
+
+    Example:
+        >>> tracker = PhaseTracker([10.0, 0.0], [[0.0, 5.0]], d_lim_obstacle=5.752)
+        >>> for k in range(n_steps):  # doctest: +SKIP
+        ...     tracker.update(k * dt, data.xpos[robot_ids, :2])
+        >>> phases = tracker.finish()  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        target: ArrayLike,
+        obstacles: ArrayLike,
+        *,
+        d_lim_obstacle: float,
+        desired_distance: float = 5.0,
+        gathering_tolerance: float = 0.1,
+        gathering_window: float = 0.01,
+        deploy_distance: float = 2.88,
+        settle_band: float = 0.02,
+    ) -> None:
+        (
+            self._d_des,
+            self._tol,
+            self._window,
+            self._radius,
+            self._deploy,
+            self._band,
+        ) = _check_params(
+            desired_distance,
+            gathering_tolerance,
+            gathering_window,
+            d_lim_obstacle,
+            deploy_distance,
+            settle_band,
+        )
+        self._target = _check_points("target", target, "(2,)")
+        self._obstacles = _check_points("obstacles", obstacles, "(M, 2)")
+        self._n_robots: int | None = None
+        self._last_t = -math.inf
+        # gathering
+        self._run_start: float | None = None  # time of the first sample of the gathered run
+        self._gathering_end: float | None = None
+        # obstacle avoidance
+        self._inside = False
+        self._intervals: list[list[float | None]] = []  # one entry per interval, not per sample
+        # deployment
+        self._deployment_start: float | None = None
+        self._hist_t = np.empty(0)
+        self._hist_d = np.empty((0, 0))
+        self._n_hist = 0
+        # metrics
+        self._min_d = np.empty(0)  # running minima of the robot-robot, robot-obstacle distances
+        self._last_rt = np.empty(0)
+        self._last_rr = np.empty(0)
+        self._events: list[PhaseEvent] = []
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples seen so far."""
+        return self._n_samples if self._n_robots is not None else 0
+
+    def _first_sample(self, n_robots: int) -> None:
+        n, m = n_robots, self._obstacles.shape[0]
+        self._n_robots = n
+        iu, ju = np.triu_indices(n, 1)
+        self._n_pairs = iu.size
+        # Every distance of a sample comes from one gather over the points [robots; obstacles;
+        # target]: robot pairs (triu order), robot-obstacle (robot-major, (N, M)), robot-target.
+        robots = np.arange(n)
+        self._ia = np.concatenate([iu, np.repeat(robots, m), robots])
+        self._ib = np.concatenate([ju, n + np.tile(np.arange(m), n), np.full(n, n + m)])
+        self._points = np.concatenate([np.zeros((n, 2)), self._obstacles, self._target[None, :]])
+        self._n_ro = n * m
+        self._min_d = np.full(self._n_pairs + self._n_ro, math.inf)
+        self._n_samples = 0
+        self._hist_t = np.empty(_INITIAL_CAPACITY)
+        self._hist_d = np.empty((_INITIAL_CAPACITY, n_robots))
+
+    def update(self, t: float, pos: ArrayLike) -> None:
+        """Feed one sample.
+
+        Args:
+            t: Sample time [s], strictly greater than the previous one.
+            pos: Robot positions ``(N, 2)`` [m]; ``N`` is fixed by the first call.
+
+        Raises:
+            ValueError: On a non-increasing time, a wrong shape or non-finite positions.
+        """
+        t = float(t)
+        pos = np.asarray(pos, dtype=float)
+        if self._n_robots is None:
+            if pos.ndim != 2 or pos.shape[1] != 2 or pos.shape[0] < 1:
+                raise ValueError(f"pos must have shape (N, 2) with N >= 1, got {pos.shape}")
+            self._first_sample(pos.shape[0])
+        elif pos.shape != (self._n_robots, 2):
+            raise ValueError(f"pos must have shape ({self._n_robots}, 2), got {pos.shape}")
+        if not t > self._last_t:
+            raise ValueError(f"t must increase strictly, got {t!r} after {self._last_t!r}")
+        if not np.isfinite(pos).all():
+            raise ValueError(f"pos must be finite at t = {t!r}")
+        self._last_t = t
+        self._n_samples += 1
+
+        # The same floats as phases_from_trajectory (p_i - p_x, then sqrt(dx*dx + dy*dy)), from
+        # a few NumPy calls: the per-call overhead, not the arithmetic, is the cost here.
+        points = self._points
+        points[: self._n_robots] = pos
+        diff = points[self._ia] - points[self._ib]
+        sq = diff * diff
+        d = np.sqrt(sq[:, 0] + sq[:, 1])
+        n_pairs, n_near = self._n_pairs, self._n_pairs + self._n_ro
+        d_rr = d[:n_pairs]
+        d_rt = d[n_near:]
+        self._last_rr = d_rr
+        self._last_rt = d_rt
+        np.minimum(self._min_d, d[:n_near], out=self._min_d)
+
+        if self._gathering_end is None:
+            self._update_gathering(t, d_rr)
+        if self._n_ro:
+            self._update_obstacles(t, d[n_pairs:n_near].reshape(self._n_robots, -1))
+        self._update_deployment(t, d_rt)
+
+    def _update_gathering(self, t: float, d_rr: NDArray[np.float64]) -> None:
+        dev = np.abs(d_rr - self._d_des)
+        if self._n_pairs == 0:
+            self._gathering_end = t
+        elif bool((dev <= self._tol).all()):
+            if self._run_start is None:
+                self._run_start = t
+            if t - self._run_start >= self._window - TIME_TOL:
+                self._gathering_end = t
+        else:
+            self._run_start = None
+            return
+        if self._gathering_end is not None:
+            max_dev = float(dev.max()) if self._n_pairs else 0.0
+            detail = _detail_gathering(self._n_pairs, max_dev, self._d_des, self._tol)
+            self._events.append(PhaseEvent(t, "gathering_end", detail))
+
+    def _update_obstacles(self, t: float, d_ro: NDArray[np.float64]) -> None:
+        inside = bool((d_ro < self._radius).any())
+        if inside and not self._inside:
+            self._intervals.append([t, None])
+            robot, obstacle = np.unravel_index(int(np.argmin(d_ro)), d_ro.shape)
+            detail = _detail_obstacle_start(
+                int(robot), int(obstacle), float(d_ro[robot, obstacle]), self._radius
+            )
+            self._events.append(PhaseEvent(t, "obstacle_start", detail))
+        elif self._inside and not inside:
+            self._intervals[-1][1] = t
+            self._events.append(
+                PhaseEvent(t, "obstacle_end", _detail_obstacle_end(float(d_ro.min())))
+            )
+        self._inside = inside
+
+    def _update_deployment(self, t: float, d_rt: NDArray[np.float64]) -> None:
+        if self._deployment_start is None:
+            if not bool((d_rt <= self._deploy).any()):
+                return
+            self._deployment_start = t
+            robot = int(np.argmin(d_rt))
+            detail = _detail_deployment_start(robot, float(d_rt[robot]), self._deploy)
+            self._events.append(PhaseEvent(t, "deployment_start", detail))
+        if self._n_hist == self._hist_t.shape[0]:
+            # Double the capacity: amortised O(1) per sample, no per-sample Python objects.
+            cap = 2 * self._n_hist
+            self._hist_t = np.concatenate([self._hist_t, np.empty(cap - self._n_hist)])
+            self._hist_d = np.concatenate([self._hist_d, np.empty((cap - self._n_hist, d_rt.size))])
+        self._hist_t[self._n_hist] = t
+        self._hist_d[self._n_hist] = d_rt
+        self._n_hist += 1
+
+    def finish(self) -> Phases:
+        """Phases and metrics of the samples seen so far.
+
+        Raises:
+            ValueError: If no sample was given.
+        """
+        if self._n_robots is None:
+            raise ValueError("finish() needs at least one update(t, pos) sample")
+        events = list(self._events)
+        deployment_end = None
+        if self._deployment_start is not None:
+            hist = self._hist_d[: self._n_hist]
+            final = hist[-1]
+            ok = (np.abs(hist - final) <= self._band * final).all(axis=1)
+            violations = np.flatnonzero(~ok)
+            first = int(violations[-1]) + 1 if violations.size else 0
+            deployment_end = float(self._hist_t[first])
+            detail = _detail_deployment_end(final, self._band)
+            events.append(PhaseEvent(deployment_end, "deployment_end", detail))
+        pairs, near = self._min_d[: self._n_pairs], self._min_d[self._n_pairs :]
+        return _make_phases(
+            gathering_end=self._gathering_end,
+            intervals=self._intervals,
+            deployment_start=self._deployment_start,
+            deployment_end=deployment_end,
+            min_robot_robot=float(pairs.min()) if pairs.size else math.inf,
+            min_robot_obstacle=float(near.min()) if near.size else math.inf,
+            final_robot_target=self._last_rt,
+            final_robot_robot=self._last_rr,
+            events=events,
+        )

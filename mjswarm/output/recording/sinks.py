@@ -1,0 +1,294 @@
+"""Where a recording goes: :class:`Recording` owns one ``rerun.RecordingStream`` and its sinks (an
+``.rrd`` file, a running viewer or ``rerun --serve-grpc`` proxy, a viewer spawned here), checks
+paths and URLs before anything starts, and flushes on close. :func:`view` opens a saved file in
+the viewer.
+
+rerun is imported when a :class:`Recording` is made, never when this module is imported.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.parse
+import uuid
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from mjswarm.output.recording.blueprint import default_blueprint
+from mjswarm.output.recording.logger import RunLogger
+
+if TYPE_CHECKING:
+    from mjswarm.scenarios.config import Scenario
+
+VIEWER_PORT = 9876  # rerun's default viewer port, used by viewer=True
+CONNECT_TIMEOUT = 2.0  # [s] to reach a viewer or proxy given by connect=
+VIEWER_START_TIMEOUT = 20.0  # [s] for a spawned viewer to start listening
+FLUSH_TIMEOUT = 30.0  # [s] for the sinks to take the last data on close()
+
+_RUN_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+_URL = re.compile(r"^(rerun|rerun\+http|rerun\+https)://[^/]+/proxy$")
+
+
+def _no_display_reason() -> str | None:
+    """Why no viewer window can open here (None if one can, as far as we can tell)."""
+    if sys.platform == "darwin" or sys.platform.startswith("win"):
+        return None
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return None
+    return "no display: neither DISPLAY nor WAYLAND_DISPLAY is set"
+
+
+def _rerun_executable() -> str:
+    """The rerun CLI binary bundled with rerun-sdk (``rerun_cli/rerun``), else ``rerun`` on PATH."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin is not None:
+        exe = Path(spec.origin).parent / (
+            "rerun.exe" if sys.platform.startswith("win") else "rerun"
+        )
+        if exe.is_file():
+            return str(exe)
+    found = shutil.which("rerun")
+    if found is None:
+        raise RuntimeError("the rerun viewer executable was not found (is rerun-sdk installed?)")
+    return found
+
+
+def _listening(host: str, port: int, timeout: float) -> bool:
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return True
+    except OSError:
+        return False
+
+
+def _check_rrd_path(rrd: str | os.PathLike) -> Path:
+    path = Path(rrd)
+    if path.is_dir():
+        raise ValueError(f"cannot write recording {str(path)!r}: it is a directory")
+    parent = path.parent
+    if not parent.is_dir():
+        raise ValueError(
+            f"cannot write recording {str(path)!r}: directory {str(parent)!r} does not exist"
+        )
+    return path
+
+
+def _check_url(url: str) -> tuple[str, str, int]:
+    """Validate a viewer/proxy URL; returns (url, host, port)."""
+    if not isinstance(url, str) or not _URL.match(url):
+        raise ValueError(
+            f"bad rerun URL {url!r}: expected rerun+http://HOST:PORT/proxy "
+            "(schemes rerun://, rerun+http://, rerun+https://; path /proxy)"
+        )
+    scheme, rest = url.split("://", 1)
+    parts = urllib.parse.urlsplit("http://" + rest)
+    try:
+        port = parts.port
+    except ValueError:
+        raise ValueError(f"bad rerun URL {url!r}: the port is not a number") from None
+    if port is None:
+        port = 443 if scheme == "rerun+https" else VIEWER_PORT
+    return url, parts.hostname or "127.0.0.1", port
+
+
+def _start_viewer() -> str:
+    """Reuse a viewer on 127.0.0.1:VIEWER_PORT or spawn one there (bound to loopback only,
+    unlike ``rr.spawn``, whose viewer listens on every interface). Returns its URL."""
+    url = f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"
+    if _listening("127.0.0.1", VIEWER_PORT, 0.5):
+        return url
+    cmd = [_rerun_executable(), "--bind", "127.0.0.1", "--port", str(VIEWER_PORT)]
+    proc = subprocess.Popen(
+        [*cmd, "--expect-data-soon"],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,  # the viewer outlives this process
+        env={**os.environ, "RERUN_APP_ONLY": "true"},
+    )
+    deadline = time.monotonic() + VIEWER_START_TIMEOUT
+    while time.monotonic() < deadline:
+        if _listening("127.0.0.1", VIEWER_PORT, 0.2):
+            return url
+        if proc.poll() is not None:
+            raise RuntimeError(
+                f"the rerun viewer exited at start (code {proc.returncode}); run "
+                f"`{' '.join(cmd)}` to see why"
+            )
+        time.sleep(0.05)
+    raise RuntimeError(
+        f"the rerun viewer did not start listening on {url} within {VIEWER_START_TIMEOUT:g} s"
+    )
+
+
+def _viewer_urls(connect: str | None, viewer: bool) -> list[str]:
+    """The gRPC URLs to stream to: ``connect`` (checked to be listening) and a local viewer
+    (reused or spawned) if ``viewer``."""
+    urls: list[str] = []
+    if connect is not None:
+        url, host, port = _check_url(connect)
+        if not _listening(host, port, CONNECT_TIMEOUT):
+            raise RuntimeError(
+                f"nothing is listening at {url}: start a viewer (`rerun`) or a proxy "
+                f"(`rerun --serve-grpc`) there first"
+            )
+        urls.append(url)
+    if viewer:
+        reason = _no_display_reason()
+        if reason is not None:
+            raise RuntimeError(
+                f"cannot open a rerun viewer: {reason}; write a file with rrd= (then "
+                f"`mjswarm view FILE` on a machine with a display) or use connect=URL"
+            )
+        url = _start_viewer()
+        if url not in urls:
+            urls.append(url)
+    return urls
+
+
+class Recording:
+    """One rerun recording, written to a file and/or sent to a viewer; a context manager.
+
+    Each run gets a :class:`~mjswarm.output.recording.logger.RunLogger` under its own entity
+    prefix ``runs/<name>``, so several runs share one recording and one timeline::
+
+        with Recording(rrd="out.rrd") as rec:
+            logger = rec.run_logger("pid", scenario)
+            result = run_scenario(scenario, chunk_observers=[logger])
+            logger.finish(result)
+
+    Args:
+        rrd: path of an ``.rrd`` file to write (its directory must exist).
+        connect: URL of a running viewer or ``rerun --serve-grpc`` proxy, such as
+            ``rerun+http://127.0.0.1:9876/proxy``; it must be listening already.
+        viewer: spawn a local viewer (bound to 127.0.0.1) and stream to it. Needs a display.
+        application_id: rerun's application id (recordings of one id share blueprints).
+
+    Raises:
+        ValueError: no sink given, a bad path or URL.
+        RuntimeError: nothing listens at ``connect``; ``viewer=True`` without a display, or the
+            viewer did not start.
+    """
+
+    def __init__(
+        self,
+        *,
+        rrd: str | os.PathLike | None = None,
+        connect: str | None = None,
+        viewer: bool = False,
+        application_id: str = "mjswarm",
+    ):
+        if rrd is None and connect is None and not viewer:
+            raise ValueError(
+                "a Recording needs somewhere to go: give rrd=, connect= or viewer=True"
+            )
+        path = _check_rrd_path(rrd) if rrd is not None else None
+        urls = _viewer_urls(connect, viewer)
+
+        import rerun as rr
+
+        self.path = path
+        self.urls = tuple(urls)
+        self.stream = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
+        sinks = []
+        if path is not None:
+            sinks.append(rr.FileSink(str(path)))
+        sinks.extend(rr.GrpcSink(u) for u in urls)
+        try:
+            self.stream.set_sinks(*sinks)
+        except RuntimeError as e:
+            raise ValueError(f"cannot record to {str(path) if path else urls}: {e}") from None
+        self._runs: list[RunLogger] = []
+        self._closed = False
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+            return
+        try:  # do not let a failing close hide the error that got us here
+            self.close()
+        except Exception:
+            pass
+
+    @property
+    def runs(self) -> tuple[RunLogger, ...]:
+        return tuple(self._runs)
+
+    def run_logger(self, name: str, scenario: Scenario, *, every: int | None = None) -> RunLogger:
+        """A logger for one run under ``runs/<name>``; also (re)sends the default blueprint
+        so that it shows every run of this recording.
+
+        Args:
+            name: entity-path-safe run name (letters, digits, ``_ . -``), unique here.
+            scenario: the run's scenario (reference geometry, metadata).
+            every: log every ``every``-th sample [-]; default one per ``DEFAULT_INTERVAL``.
+
+        Raises:
+            ValueError: a bad or repeated name, or ``every < 1``.
+        """
+        if self._closed:
+            raise RuntimeError("this Recording is closed")
+        if not isinstance(name, str) or not _RUN_NAME.match(name):
+            raise ValueError(
+                f"bad run name {name!r}: use letters, digits, '_', '.' or '-' (it becomes the "
+                "entity path runs/<name>)"
+            )
+        if any(r.name == name for r in self._runs):
+            raise ValueError(f"run name {name!r} is already used in this recording")
+        logger = RunLogger(self, name, scenario, index=len(self._runs), every=every)
+        self._runs.append(logger)
+        self.stream.send_blueprint(
+            default_blueprint(self._runs), make_active=True, make_default=True
+        )
+        return logger
+
+    def close(self) -> None:
+        """Flush and close every sink (writes the file's footer). Idempotent.
+
+        Raises:
+            RuntimeError: the data could not be delivered (e.g. the viewer went away).
+        """
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.stream.flush(timeout_sec=FLUSH_TIMEOUT)
+        except RuntimeError as e:
+            self.stream.disconnect()
+            raise RuntimeError(f"recording not fully delivered: {e}") from None
+        self.stream.disconnect()
+
+
+def view(path: str) -> int:
+    """Open a saved recording in the rerun viewer (``mjswarm view out.rrd``); blocks until the
+    viewer is closed and returns its exit code. Without a display, or without the file, prints
+    a one-line error and returns 2 at once."""
+    p = Path(path)
+    if not p.is_file():
+        print(f"mjswarm: error: no recording at {str(p)!r}", file=sys.stderr)
+        return 2
+    reason = _no_display_reason()
+    if reason is not None:
+        print(
+            f"mjswarm: error: cannot open the viewer: {reason}; copy {str(p)!r} to a machine "
+            f"with a display and run `mjswarm view` or `rerun` there",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        exe = _rerun_executable()
+    except RuntimeError as e:
+        print(f"mjswarm: error: {e}", file=sys.stderr)
+        return 2
+    return subprocess.call([exe, "--bind", "127.0.0.1", str(p)])

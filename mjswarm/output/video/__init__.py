@@ -1,0 +1,52 @@
+"""Videos of swarm runs: a kinematic replay of recorded trajectories through MuJoCo's off-screen
+renderer into H.264 mp4 files, one run or a 1 x 2 / 2 x 2 comparison grid.
+
+One job per module: :mod:`~.camera` (frame times, grids, camera paths; pure NumPy),
+:mod:`~.scene` (what is drawn over the model, the text overlay), :mod:`~.gl` (the OpenGL
+backend and its fallbacks), :mod:`~.encode` (the atomic mp4 writer) and :mod:`~.render` (the
+frames of a run and the public entry points). mujoco, Pillow and imageio are imported only
+when a video is rendered, so importing this package is cheap. ``MUJOCO_GL`` is defaulted to
+``egl`` by ``import mjswarm``; this package only reads it, and sets it just for the child
+process of an OpenGL fallback (:mod:`~.gl`).
+"""
+
+from mjswarm.output.video.camera import (
+    CAMERAS,
+    MAX_HEIGHT,
+    MAX_WIDTH,
+    Views,
+    camera_views,
+    check_options,
+    frame_times,
+    grid_layout,
+    project_top,
+    sample_positions,
+)
+from mjswarm.output.video.encode import ProgressFn, check_path
+from mjswarm.output.video.render import (
+    DEFAULT_RUNS,
+    bench_fps,
+    parse_runs,
+    render_comparison,
+    render_video,
+)
+
+__all__ = [
+    "CAMERAS",
+    "DEFAULT_RUNS",
+    "MAX_HEIGHT",
+    "MAX_WIDTH",
+    "ProgressFn",
+    "Views",
+    "bench_fps",
+    "camera_views",
+    "check_options",
+    "check_path",
+    "frame_times",
+    "grid_layout",
+    "parse_runs",
+    "project_top",
+    "render_comparison",
+    "render_video",
+    "sample_positions",
+]

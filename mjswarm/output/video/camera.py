@@ -1,0 +1,208 @@
+"""Frame timing, comparison grids and camera paths of a video (pure NumPy, no OpenGL).
+
+Frames: frame ``k`` shows simulation time ``t_k = k / fps``; a run of duration ``D`` gives
+``floor(D * fps) + 1`` frames, ``t = 0 .. D`` inclusive (so the last frame shows the final
+state; ``ceil(D * fps)`` frames up to one more). Positions at ``t_k`` are interpolated linearly
+between the trajectory's samples.
+
+Cameras (``camera=``): ``"top"`` (default) looks straight down and follows the swarm's bounding
+box, smoothed forward and backward in time (no lag) and then widened wherever a robot would
+leave the frame; ``"perspective"`` follows the same way from 55 degrees above the floor;
+``"fixed"`` is a still top-down view of the whole run (every robot sample, the target's
+formation circle and the repulsive regions). In every view +x points right and +y up.
+
+Comparison grids: 2 runs side by side (1 x 2), 3-4 runs in a 2 x 2 grid. The frame is
+``width x height``; each grid cell is ``(width // cols) x (height // rows)`` and its tile is that
+rounded down to multiples of 16, centred in the cell (1280 x 720: cells 640 x 360, tiles
+640 x 352 with 4-pixel bands). Every tile is thus a whole number of H.264 macro blocks, like
+the frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+CAMERAS = ("top", "perspective", "fixed")
+MACRO_BLOCK = 16  # [px] H.264 macro block; frame and tile sizes are multiples of it
+MAX_WIDTH, MAX_HEIGHT = 3840, 2160  # [px] largest frame we agree to render
+MIN_TILE = 64  # [px] smallest tile side of a comparison grid
+FOLLOW_TAU = 1.5  # [s] time constant of the following camera's smoothing
+PERSPECTIVE_ELEVATION = -55.0  # [deg]
+
+
+def check_options(width: Any, height: Any, fps: Any, camera: Any) -> None:
+    """Check a video's frame size [px], frame rate [1/s] and camera name.
+
+    Raises:
+        ValueError: A size that is not a positive multiple of 16 up to ``MAX_WIDTH x
+            MAX_HEIGHT``, a frame rate that is not a positive number, or an unknown camera.
+    """
+    for name, value, limit in (("width", width, MAX_WIDTH), ("height", height, MAX_HEIGHT)):
+        if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+            raise ValueError(f"{name} must be a positive integer number of pixels, got {value!r}")
+        if value % MACRO_BLOCK:
+            raise ValueError(
+                f"{name} must be a multiple of {MACRO_BLOCK} pixels (H.264 macro blocks), got "
+                f"{value} (nearest: {max(MACRO_BLOCK, MACRO_BLOCK * round(value / MACRO_BLOCK))})"
+            )
+        if value > limit:
+            raise ValueError(f"{name} must be at most {limit} pixels, got {value}")
+    if (
+        not isinstance(fps, int | float)
+        or isinstance(fps, bool)
+        or not math.isfinite(fps)
+        or fps <= 0
+    ):
+        raise ValueError(f"fps must be a positive number of frames per second, got {fps!r}")
+    if camera not in CAMERAS:
+        raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
+
+
+def frame_times(duration: float, fps: float) -> np.ndarray:
+    """Frame times ``k / fps`` [s] for ``k = 0 .. floor(duration * fps)`` (both ends included)."""
+    n = int(math.floor(duration * fps + 1e-9)) + 1
+    return np.arange(n) / float(fps)
+
+
+def sample_positions(t: np.ndarray, pos: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Positions ``(F, N, 2)`` [m] at ``times`` ``(F,)``, linearly interpolated between the samples
+    ``t (T,)``, ``pos (T, N, 2)``; times outside ``[t[0], t[-1]]`` hold the end samples."""
+    times = np.clip(np.asarray(times, float), t[0], t[-1])
+    hi = np.clip(np.searchsorted(t, times, side="left"), 1, max(len(t) - 1, 1))
+    if len(t) == 1:
+        return np.repeat(pos[:1], len(times), axis=0)
+    lo = hi - 1
+    w = ((times - t[lo]) / (t[hi] - t[lo]))[:, None, None]
+    return pos[lo] * (1.0 - w) + pos[hi] * w
+
+
+def grid_layout(n: int, width: int, height: int) -> list[tuple[int, int, int, int]]:
+    """Tiles ``(x, y, w, h)`` [px] of ``n`` runs (1: the frame, 2: 1 x 2, 3-4: 2 x 2) in a
+    ``width x height`` frame; every ``w``, ``h`` is a multiple of 16 (see the module docstring).
+
+    Raises:
+        ValueError: ``n`` outside 1..4, or tiles smaller than ``MIN_TILE`` pixels.
+    """
+    if not 1 <= n <= 4:
+        raise ValueError(f"a comparison shows 2 to 4 runs, got {n}")
+    cols, rows = (1, 1) if n == 1 else (2, 1) if n == 2 else (2, 2)
+    cell_w, cell_h = width // cols, height // rows
+    tile_w = cell_w // MACRO_BLOCK * MACRO_BLOCK
+    tile_h = cell_h // MACRO_BLOCK * MACRO_BLOCK
+    if min(tile_w, tile_h) < MIN_TILE:
+        raise ValueError(
+            f"a {width}x{height} frame is too small for {n} tiles: each tile would be "
+            f"{tile_w}x{tile_h} pixels, at least {MIN_TILE}x{MIN_TILE} are needed"
+        )
+    tiles = []
+    for k in range(n):
+        r, c = divmod(k, cols)
+        x = c * cell_w + (cell_w - tile_w) // 2
+        y = r * cell_h + (cell_h - tile_h) // 2
+        tiles.append((x, y, tile_w, tile_h))
+    return tiles
+
+
+@dataclass(frozen=True)
+class Views:
+    """Camera of every frame: look-at point ``(F, 2)`` [m] on the floor and the half-height of
+    the floor seen at it ``(F,)`` [m]; ``elevation`` [deg] (-90 = straight down)."""
+
+    center: np.ndarray
+    half_height: np.ndarray
+    elevation: float
+    fovy: float  # [deg] vertical field of view
+
+    def distance(self, k: int) -> float:
+        """Camera distance from the look-at point [m] for frame ``k``."""
+        return float(self.half_height[k] / math.tan(math.radians(self.fovy) / 2))
+
+    def meters_per_pixel(self, k: int, height: int) -> float:
+        return float(2.0 * self.half_height[k] / height)
+
+
+def _smooth(x: np.ndarray, alpha: float) -> np.ndarray:
+    """Forward-backward exponential smoothing along axis 0 (zero lag)."""
+    y = np.array(x, dtype=float)
+    for k in range(1, len(y)):
+        y[k] = y[k - 1] + alpha * (y[k] - y[k - 1])
+    for k in range(len(y) - 2, -1, -1):
+        y[k] = y[k + 1] + alpha * (y[k] - y[k + 1])
+    return y
+
+
+def _half_height_needed(
+    pos: np.ndarray, center: np.ndarray, aspect: float, pad: float
+) -> np.ndarray:
+    """Half-height ``(F,)`` [m] that keeps every robot of ``pos (F, N, 2)`` plus ``pad`` in a
+    view of the given aspect ratio centred at ``center (F, 2)``."""
+    off = np.abs(pos - center[:, None, :]).max(axis=1) + pad  # (F, 2)
+    return np.maximum(off[:, 1], off[:, 0] / aspect)
+
+
+def _fixed_view(pts: np.ndarray, n_frames: int, *, aspect: float, scenario, fovy: float) -> Views:
+    """A still top-down view of the points ``pts (K, 2)`` [m], the target's formation circle
+    and the obstacles' repulsive regions."""
+    boxes = [pts]
+    r_t = scenario.target.deploy_distance + 1.0
+    boxes.append(np.asarray(scenario.target.position) + [[-r_t, -r_t], [r_t, r_t]])
+    r_o = scenario.field.d_lim_obstacle
+    for ob in scenario.obstacles:
+        boxes.append(np.asarray(ob.position) + [[-r_o, -r_o], [r_o, r_o]])
+    boxes = np.concatenate(boxes)
+    lo, hi = boxes.min(axis=0), boxes.max(axis=0)
+    center = (lo + hi) / 2
+    half = max((hi - lo)[1] / 2, (hi - lo)[0] / 2 / aspect) * 1.05 + 1.0
+    return Views(np.repeat(center[None], n_frames, axis=0), np.full(n_frames, half), -90.0, fovy)
+
+
+def camera_views(
+    pos: np.ndarray,
+    *,
+    fps: float,
+    aspect: float,
+    camera: str,
+    scenario,
+    fovy: float = 45.0,
+    all_pos: np.ndarray | None = None,
+) -> Views:
+    """Camera path for robot positions ``pos (F, N, 2)`` [m] at the frame times.
+
+    ``top``/``perspective`` follow the swarm's bounding box (smoothed, then widened where a
+    robot would leave the view); ``fixed`` frames ``all_pos`` (every sample, default ``pos``),
+    the target's formation circle and the obstacles' repulsive regions, for the whole run.
+    """
+    if camera == "fixed":
+        src = pos if all_pos is None else all_pos
+        return _fixed_view(
+            src.reshape(-1, 2), len(pos), aspect=aspect, scenario=scenario, fovy=fovy
+        )
+
+    lo, hi = pos.min(axis=1), pos.max(axis=1)  # (F, 2)
+    center = (lo + hi) / 2
+    d_des = scenario.formation.desired_distance
+    pad = 2.0 + 0.5 * d_des  # [m] room around the outermost robots (trails, discs, labels)
+    minimum = d_des + pad  # [m] never zoom in closer than a formation's size
+    needed = np.maximum(_half_height_needed(pos, center, aspect, pad), minimum)
+    alpha = 1.0 - math.exp(-1.0 / (fps * FOLLOW_TAU))
+    center = _smooth(center, alpha)
+    half = np.maximum(_smooth(needed, alpha), _half_height_needed(pos, center, aspect, pad))
+    half = np.maximum(_smooth(half, alpha), _half_height_needed(pos, center, aspect, pad))
+    if camera == "perspective":
+        half = half * 1.15  # the far edge recedes; a little more room keeps it in view
+        return Views(center, half, PERSPECTIVE_ELEVATION, fovy)
+    return Views(center, half, -90.0, fovy)
+
+
+def project_top(views: Views, k: int, xy: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Pixel coordinates ``(..., 2)`` (column, row) of floor points ``xy (..., 2)`` [m] in frame
+    ``k`` of a top-down view (``top`` or ``fixed``)."""
+    if views.elevation != -90.0:
+        raise ValueError("project_top needs a top-down view (camera 'top' or 'fixed')")
+    scale = height / (2.0 * views.half_height[k])  # [px/m]
+    rel = np.asarray(xy, float) - views.center[k]
+    return np.stack([width / 2 + rel[..., 0] * scale, height / 2 - rel[..., 1] * scale], -1)

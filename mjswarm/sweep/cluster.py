@@ -1,0 +1,98 @@
+"""The runs of a sweep as tasks on an existing Dask distributed cluster
+(``mjswarm sweep FILE --scheduler tcp://HOST:8786``). Start it with::
+
+    dask scheduler                                    # on HOST, listens on tcp://HOST:8786
+    dask worker tcp://HOST:8786 --nthreads 1 --nworkers 2    # on every machine, 1 per core
+    mjswarm sweep study.toml --scheduler tcp://HOST:8786
+
+Every worker needs mjswarm installed and must run one thread (``--nthreads 1``; a worker with
+more threads is refused: MuJoCo callbacks are one global slot per process). A task whose worker
+dies is rescheduled by Dask, and after ``distributed.scheduler.allowed-failures`` deaths (default
+3; set on the scheduler, e.g. ``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=1 dask scheduler``)
+is recorded as failed ("worker died ..."). Workers never render.
+
+(Named ``cluster`` rather than ``dask`` so that it is never mistaken for the ``dask`` package.)
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable
+from typing import Any
+
+from mjswarm.sweep.execute import execute_run
+from mjswarm.sweep.spec import Run, one_line
+
+
+def _dask_execute(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """:func:`execute_run` as a Dask task, refused on a worker with more than one thread."""
+    from distributed import get_worker
+
+    nthreads = get_worker().state.nthreads
+    if nthreads != 1:
+        return {
+            "status": "failed",
+            "error": f"Dask worker {get_worker().address} runs {nthreads} threads; MuJoCo "
+            "callbacks are one global slot per process: start workers with --nthreads 1",
+            "worker": get_worker().address,
+        }
+    return execute_run(base, overrides)
+
+
+def _check_workers(client: Any, address: str) -> None:
+    """Refuse a cluster without workers, or with a worker that runs more than one thread."""
+    nthreads = client.nthreads()
+    if not nthreads:
+        raise ValueError(
+            f"the Dask scheduler {address} has no workers; start them with "
+            f"'dask worker {address} --nthreads 1'"
+        )
+    bad = sorted(w for w, n in nthreads.items() if n != 1)
+    if bad:
+        raise ValueError(
+            f"Dask workers must run one thread each (MuJoCo callbacks are per process), "
+            f"but {bad[0]} runs {nthreads[bad[0]]}: start them with --nthreads 1"
+        )
+
+
+def run_dask(
+    address: str,
+    base: dict[str, Any],
+    todo: list[Run],
+    on_result: Callable[[Run, dict[str, Any], int], None],
+    started: Callable[[], None],
+) -> None:
+    """Run ``todo`` on the cluster of the scheduler at ``address``; ``on_result(run, row, 1)``
+    in this process for every finished run, in the order they finish."""
+    import uuid
+
+    from distributed import Client, KilledWorker, as_completed
+
+    try:
+        client = Client(address, timeout="30s")
+    except (OSError, TimeoutError) as e:
+        raise ValueError(f"cannot reach the Dask scheduler {address!r}: {one_line(e)}") from None
+    futures: dict[Any, Run] = {}
+    try:
+        _check_workers(client, address)
+        token = uuid.uuid4().hex[:8]
+        started()
+        for run in todo:
+            fut = client.submit(
+                _dask_execute, base, run.overrides, key=f"mjswarm-run-{run.id}-{token}", pure=False
+            )
+            futures[fut] = run
+        for fut in as_completed(list(futures)):
+            run = futures.pop(fut)
+            try:
+                row = fut.result()
+            except KilledWorker as e:
+                row = {"status": "failed", "error": f"worker died: {one_line(e)}"}
+            except Exception as e:  # the task itself never raises: this is the infrastructure
+                row = {"status": "failed", "error": one_line(f"dask: {type(e).__name__}: {e}")}
+            on_result(run, row, 1)
+    finally:
+        if futures:
+            with contextlib.suppress(Exception):
+                client.cancel(list(futures))
+        client.close()

@@ -1,0 +1,544 @@
+"""The sweep file: loading, strict validation, expansion into runs and their ids.
+
+Sweep file (TOML, strict: an unknown key or a bad value is a one-line :class:`ConfigError`)::
+
+    base = "paper"            # bundled scenario name, or a scenario .toml (relative to this file)
+    seed = 1                  # master seed (integer >= 0) of the random draws and per-run seeds
+    repeats = 1               # runs of every (axes, draw) combination, each with its own seed
+    [set]                     # fixed overrides applied to every run (dotted keys or sub-tables)
+    duration = 60.0
+    "controller.kp" = 8.0
+    [axes]                    # the cartesian product of the axes is swept
+    "controller.kind" = ["pid", "smc"]                      # a list of values
+    "field.d_lim_obstacle" = {range = [3.0, 6.0], num = 4}  # num values from..to, both included
+    "controller.k_sw" = {start = 1.0, stop = 3.0, step = 0.5}   # start, start + step, .. <= stop
+    [random."robots.initial"] # random draws: every run of draw k sees the same drawn values
+    random = "uniform"
+    low = [-15.0, -15.0]      # [m] corner of the box; scalar low/high draw a number instead
+    high = [0.0, 0.0]         # [m]
+    robots = 3                # positions per draw (robot positions only)
+    count = 100               # number of draws (every random entry must have the same count)
+    min_separation = 1.0      # [m] (robot positions only, default 1.0)
+
+Keys are checked against the scenario schema (:class:`mjswarm.scenarios.config.Scenario`) when the
+file is loaded; values are checked per run: a run whose scenario fails validation, or whose
+simulation diverges, is recorded as ``failed`` with the error text and the sweep goes on.
+``seed`` is not a sweepable key: it is the per-run seed.
+
+Expansion: ``runs = product(axes) x count draws x repeats``, ordered draw by draw (the runs of one
+draw, e.g. PID and SMC from the same start, are adjacent). The values of draw ``k`` of random key
+``K`` come from ``SeedSequence([seed, 1, k, crc32(K)])``; the run seed (the scenario's ``seed``)
+from ``SeedSequence([seed, 0, k, repeat])``; so one master seed gives one list of runs. Every run
+has a stable id, the first 16 hex digits of the SHA-256 of its override set (``set``, axes,
+random values and ``seed``) as canonical JSON.
+
+Bundled sweeps are the files ``mjswarm/scenarios/sweeps/NAME.toml`` (:func:`bundled_sweeps`), e.g.
+``paper_random``: 100 random starts x PID/SMC = 200 runs of the paper scenario.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import os
+import re
+import tomllib
+import typing
+import zlib
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from mjswarm.checks import ConfigError
+from mjswarm.scenarios.config import Scenario
+
+MAX_RUNS = 1_000_000
+TEST_HOOKS_ENV = "MJSWARM_SWEEP_TEST_HOOKS"  # "1" enables the `_test.kill` override (tests only)
+TEST_KILL = "_test.kill"
+
+_TOP_KEYS = ("base", "seed", "repeats", "set", "axes", "random")
+_RANGE_KEYS = ("range", "num", "start", "stop", "step")
+_RANDOM_KEYS = ("random", "low", "high", "count", "robots", "min_separation")
+_RANDOM_KINDS = ("uniform",)
+_KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+_NAME_RE = re.compile(r"[A-Za-z0-9_-]+")
+
+
+@dataclass(frozen=True)
+class RandomSpec:
+    """One random entry: ``count`` draws of a number in ``[low, high)`` or, with ``robots``, of
+    ``robots`` positions [m] in the box ``low``..``high`` at least ``min_separation`` apart."""
+
+    key: str
+    kind: str
+    low: float | tuple[float, float]
+    high: float | tuple[float, float]
+    count: int
+    robots: int | None = None
+    min_separation: float = 1.0
+
+    def draw(self, master_seed: int, draw: int) -> Any:
+        """The value of draw ``draw`` (deterministic for the master seed)."""
+        import numpy as np
+
+        entropy = [master_seed, 1, draw, zlib.crc32(self.key.encode())]
+        seed = int(np.random.SeedSequence(entropy).generate_state(1)[0])
+        if self.robots is not None:
+            from mjswarm.scenarios import random_positions
+
+            return random_positions(
+                self.robots,
+                seed=seed,
+                low=self.low,
+                high=self.high,
+                min_separation=self.min_separation,
+            )
+        return round(float(np.random.default_rng(seed).uniform(self.low, self.high)), 6)
+
+    def describe(self) -> str:
+        if self.robots is not None:
+            return (
+                f"{self.key}: {self.kind}, {self.robots} robots in {list(self.low)}..."
+                f"{list(self.high)} m, >= {self.min_separation:g} m apart"
+            )
+        return f"{self.key}: {self.kind} in [{self.low:g}, {self.high:g})"
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of a sweep: its overrides of the base scenario and where it sits in the sweep."""
+
+    index: int  # position in the expansion
+    id: str  # stable id: hash of the override set
+    draw: int
+    repeat: int
+    seed: int  # the scenario's seed
+    overrides: dict[str, Any]  # dotted key -> value, applied in order
+    params: dict[str, Any]  # the swept keys (axes and random) -> this run's value
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A parsed sweep file. ``runs()`` expands it (see the module docstring)."""
+
+    name: str
+    base: str
+    base_data: dict[str, Any]
+    seed: int = 0
+    repeats: int = 1
+    fixed: dict[str, Any] = dataclasses.field(default_factory=dict)  # the [set] table
+    axes: dict[str, tuple[Any, ...]] = dataclasses.field(default_factory=dict)
+    ranged: frozenset[str] = frozenset()  # axes given as a range (numeric, not categorical)
+    random: dict[str, RandomSpec] = dataclasses.field(default_factory=dict)
+    path: Path | None = None
+
+    @property
+    def draws(self) -> int:
+        return next(iter(self.random.values())).count if self.random else 1
+
+    @property
+    def n_runs(self) -> int:
+        return math.prod(len(v) for v in self.axes.values()) * self.draws * self.repeats
+
+    @property
+    def swept(self) -> tuple[str, ...]:
+        """Keys with one column each in the database: the axes, then the random keys."""
+        return (*self.axes, *self.random)
+
+    @property
+    def categorical(self) -> tuple[str, ...]:
+        """Axes listed as values that are not all numbers (the report's default grouping)."""
+        return tuple(
+            k
+            for k, values in self.axes.items()
+            if k not in self.ranged and not all(is_number(v) for v in values)
+        )
+
+    def runs(self) -> list[Run]:
+        """Every run, draw by draw (see the module docstring for the seeds and ids)."""
+        import numpy as np
+
+        keys = list(self.axes)
+        combos = list(itertools.product(*(self.axes[k] for k in keys)))
+        out: list[Run] = []
+        for draw in range(self.draws):
+            drawn = {k: spec.draw(self.seed, draw) for k, spec in self.random.items()}
+            for repeat in range(self.repeats):
+                ss = np.random.SeedSequence([self.seed, 0, draw, repeat])
+                seed = int(ss.generate_state(1)[0])
+                for combo in combos:
+                    params = {**dict(zip(keys, combo, strict=True)), **drawn}
+                    overrides = {**self.fixed, **params, "seed": seed}
+                    out.append(
+                        Run(len(out), run_id(overrides), draw, repeat, seed, overrides, params)
+                    )
+        return out
+
+
+def run_id(overrides: dict[str, Any]) -> str:
+    """The stable id of an override set: SHA-256 of its canonical JSON, 16 hex digits."""
+    text = json.dumps(overrides, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def is_number(v: Any) -> bool:
+    """An int or a float, not a bool."""
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def canon(v: Any) -> str:
+    """The canonical JSON of a value (equal values, equal text)."""
+    return json.dumps(v, sort_keys=True)
+
+
+def one_line(text: Any) -> str:
+    """An error text on one line (the rows and messages of a sweep hold one line each)."""
+    return " | ".join(line.strip() for line in str(text).strip().splitlines() if line.strip())
+
+
+# --- loading -----------------------------------------------------------------------------------
+
+
+def bundled_sweeps() -> list[str]:
+    """Names of the bundled sweeps: the ``.toml`` files of ``mjswarm/scenarios/sweeps/``."""
+    folder = resources.files("mjswarm.scenarios").joinpath("sweeps")
+    return sorted(
+        f.name.removesuffix(".toml") for f in folder.iterdir() if f.name.endswith(".toml")
+    )
+
+
+def bundled_sweep_text(name: str) -> str | None:
+    """The text of ``mjswarm/scenarios/sweeps/NAME.toml``; ``None`` for an unknown name."""
+    if not _NAME_RE.fullmatch(name):
+        return None
+    f = resources.files("mjswarm.scenarios").joinpath("sweeps", name + ".toml")
+    return f.read_text() if f.is_file() else None
+
+
+def load_sweep(name_or_path: str | Path) -> Sweep:
+    """Load a sweep file, or a bundled sweep by name (:func:`bundled_sweeps`)."""
+    path = Path(name_or_path)
+    text = None if path.exists() else bundled_sweep_text(str(name_or_path))
+    if text is not None:
+        return sweep_from_dict(tomllib.loads(text), name=str(name_or_path))
+    if not path.is_file():
+        names = ", ".join(repr(n) for n in bundled_sweeps())
+        raise ConfigError(f"sweep file {str(path)!r} does not exist (bundled sweeps: {names})")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"sweep file {str(path)!r} is not valid TOML: {e}") from None
+    return sweep_from_dict(data, name=path.stem, path=path)
+
+
+def sweep_from_dict(
+    data: dict[str, Any], *, name: str = "sweep", path: Path | None = None
+) -> Sweep:
+    """Build a :class:`Sweep` from a TOML dict, strictly (relative ``base`` paths are resolved
+    against ``path``'s folder, else the working directory)."""
+    where = f"sweep {name}"
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: must be a table, got {data!r}")
+    for key in data:
+        if key not in _TOP_KEYS:
+            raise ConfigError(f"{where}: unknown key {key!r}; allowed: {', '.join(_TOP_KEYS)}")
+    base = data.get("base", "paper")
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"{where}: base must be a scenario name or .toml path, got {base!r}")
+    base_data = _resolve_base(base, path.parent if path else Path.cwd(), where)
+    seed = data.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ConfigError(f"{where}: seed must be an integer >= 0, got {seed!r}")
+    repeats = data.get("repeats", 1)
+    if not isinstance(repeats, int) or isinstance(repeats, bool) or repeats < 1:
+        raise ConfigError(f"{where}: repeats must be an integer >= 1, got {repeats!r}")
+
+    fixed = _flatten(_table(data.get("set", {}), f"{where}: set"), "", lambda d: False)
+    axes_raw = _flatten(_table(data.get("axes", {}), f"{where}: axes"), "", _is_range_spec)
+    random_raw = _table(data.get("random", {}), f"{where}: random")
+    axes, ranged = _axes(axes_raw, where)
+    random: dict[str, RandomSpec] = {}
+    for key, spec in random_raw.items():
+        _check_key(key, f"{where}: random")
+        random[key] = _random_spec(key, spec, f"{where}: random.{key!r}")
+    counts = {spec.count for spec in random.values()}
+    if len(counts) > 1:
+        raise ConfigError(
+            f"{where}: every random entry must have the same count (one draw gives every random "
+            f"key a value), got {sorted(counts)}"
+        )
+    for key in fixed:
+        _check_key(key, f"{where}: set")
+    _check_disjoint(where, {"set": list(fixed), "axes": list(axes), "random": list(random)})
+    sweep = Sweep(
+        name=name,
+        base=base,
+        base_data=base_data,
+        seed=seed,
+        repeats=repeats,
+        fixed=fixed,
+        axes=axes,
+        ranged=frozenset(ranged),
+        random=random,
+        path=path,
+    )
+    if sweep.n_runs > MAX_RUNS:
+        raise ConfigError(f"{where}: expands to {sweep.n_runs} runs, more than {MAX_RUNS}")
+    return sweep
+
+
+def _axes(axes_raw: dict[str, Any], where: str) -> tuple[dict[str, tuple[Any, ...]], set[str]]:
+    """The values of every axis, and the axes given as ranges."""
+    axes: dict[str, tuple[Any, ...]] = {}
+    ranged = set()
+    for key, spec in axes_raw.items():
+        _check_key(key, f"{where}: axes")
+        if isinstance(spec, dict):
+            axes[key] = _range_values(spec, f"{where}: axes.{key!r}")
+            ranged.add(key)
+        elif isinstance(spec, list):
+            if not spec:
+                raise ConfigError(f"{where}: axes.{key!r} must list at least one value")
+            seen = [canon(v) for v in spec]
+            if len(set(seen)) != len(seen):
+                raise ConfigError(f"{where}: axes.{key!r} lists a value twice: {spec!r}")
+            axes[key] = tuple(spec)
+        else:
+            raise ConfigError(
+                f"{where}: axes.{key!r} must be a list of values or a range table "
+                f"{{range = [a, b], num = n}} / {{start, stop, step}}, got {spec!r}"
+            )
+    return axes, ranged
+
+
+def _resolve_base(base: str, root: Path, where: str) -> dict[str, Any]:
+    from mjswarm.scenarios import bundled, scenario_dict
+
+    if base in bundled():
+        return scenario_dict(base)
+    path = Path(base) if Path(base).is_absolute() else root / base
+    if not path.is_file():
+        names = ", ".join(repr(n) for n in bundled())
+        raise ConfigError(
+            f"{where}: base {base!r} is neither a bundled scenario ({names}) nor a file "
+            f"(looked for {str(path)!r})"
+        )
+    return scenario_dict(str(path))
+
+
+def _table(value: Any, where: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where} must be a table, got {value!r}")
+    return value
+
+
+def _is_range_spec(d: dict) -> bool:
+    return any(k in d for k in _RANGE_KEYS)
+
+
+def _flatten(table: dict[str, Any], prefix: str, is_leaf: Callable[[dict], bool]) -> dict:
+    """``{"controller": {"kind": x}}`` and ``{"controller.kind": x}`` both give the dotted key."""
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        full = f"{prefix}.{key}" if prefix else key
+        if isinstance(value, dict) and not is_leaf(value):
+            out.update(_flatten(value, full, is_leaf))
+        else:
+            out[full] = value
+    return out
+
+
+def _schema_fields(cls: type) -> dict[str, Any]:
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+
+
+def _section_fields(name: str | None, hint: Any) -> dict[str, Any] | None:
+    """The keys of the top-level section ``name`` (of type ``hint``), ``None`` for a value.
+
+    A ``[field]`` or ``[controller]`` section holds the parameters of its kind, which a sweep may
+    vary: its keys are those of every registered kind (:mod:`mjswarm.robot.kinds`), and each run
+    is checked against its own kind when it is validated."""
+    if dataclasses.is_dataclass(hint):
+        return _schema_fields(hint)
+    from mjswarm.robot import kinds
+
+    if name not in kinds.FAMILIES:
+        return None
+    out: dict[str, Any] = {}
+    for kind in kinds.names(name):
+        out.update(_schema_fields(kinds.get(name, kind).params))
+    return out
+
+
+def _check_key(key: str, where: str) -> None:
+    """A dotted key must name a scenario value (``controller.kind``, ``robots.initial``)."""
+    if not _KEY_RE.match(key):
+        raise ConfigError(f"{where}: {key!r} is not a dotted key like 'controller.kind'")
+    if key == TEST_KILL or key.startswith("_test."):
+        if os.environ.get(TEST_HOOKS_ENV) == "1" and key == TEST_KILL:
+            return
+        raise ConfigError(f"{where}: unknown key {key!r} (test hooks are disabled)")
+    if key == "seed":
+        raise ConfigError(
+            f"{where}: 'seed' is the per-run seed derived from the sweep's top-level seed; "
+            "set that instead"
+        )
+    fields = _schema_fields(Scenario)
+    parts = key.split(".")
+    for i, part in enumerate(parts):
+        if part not in fields:
+            done = ".".join(parts[:i])
+            allowed = ", ".join(sorted(fields))
+            here = f" in {done!r}" if done else ""
+            raise ConfigError(f"{where}: unknown scenario key {key!r}{here}; allowed: {allowed}")
+        section = _section_fields(part if i == 0 else None, fields[part])
+        if section is not None:
+            fields = section
+        elif i < len(parts) - 1:
+            raise ConfigError(f"{where}: {'.'.join(parts[: i + 1])!r} in {key!r} is not a section")
+
+
+def _check_disjoint(where: str, groups: dict[str, list[str]]) -> None:
+    owner: dict[str, str] = {}
+    for group, keys in groups.items():
+        for key in keys:
+            if key in owner:
+                raise ConfigError(f"{where}: {key!r} is given in both {owner[key]} and {group}")
+            owner[key] = group
+    for a in owner:
+        for b in owner:
+            if b.startswith(a + "."):
+                raise ConfigError(f"{where}: {a!r} and {b!r} overlap (one contains the other)")
+
+
+def _number(value: Any, where: str, *, integer: bool = False) -> float:
+    ok = isinstance(value, int) if integer else is_number(value)
+    if isinstance(value, bool) or not ok or not math.isfinite(value):
+        kind = "an integer" if integer else "a finite number"
+        raise ConfigError(f"{where} must be {kind}, got {value!r}")
+    return value
+
+
+def _range_values(spec: dict[str, Any], where: str) -> tuple[Any, ...]:
+    for key in spec:
+        if key not in _RANGE_KEYS:
+            raise ConfigError(
+                f"{where}: unknown key {key!r}; a range is {{range = [a, b], num = n}} or "
+                "{start, stop, step}"
+            )
+    if "range" in spec:
+        if set(spec) != {"range", "num"}:
+            raise ConfigError(f"{where}: a range needs exactly range = [a, b] and num = n")
+        bounds = spec["range"]
+        if not isinstance(bounds, list) or len(bounds) != 2:
+            raise ConfigError(f"{where}: range must be [a, b], got {bounds!r}")
+        a, b = (_number(x, f"{where}: range") for x in bounds)
+        num = _number(spec["num"], f"{where}: num", integer=True)
+        if num < 1:
+            raise ConfigError(f"{where}: num must be >= 1, got {num}")
+        values = [a] if num == 1 else [a + (b - a) * i / (num - 1) for i in range(num)]
+        integral = all(isinstance(x, int) for x in bounds) and all(
+            float(v).is_integer() for v in values
+        )
+    else:
+        if set(spec) != {"start", "stop", "step"}:
+            raise ConfigError(f"{where}: a range needs exactly start, stop and step")
+        start, stop, step = (_number(spec[k], f"{where}: {k}") for k in ("start", "stop", "step"))
+        if step == 0 or (stop - start) * step < 0:
+            raise ConfigError(
+                f"{where}: step {step!r} never goes from start {start!r} to stop {stop!r}"
+            )
+        n = math.floor((stop - start) / step + 1e-9) + 1
+        if n > MAX_RUNS:
+            raise ConfigError(f"{where}: {n} values, more than {MAX_RUNS}")
+        values = [start + i * step for i in range(n)]
+        integral = all(isinstance(spec[k], int) for k in ("start", "stop", "step"))
+    if integral:
+        return tuple(int(round(v)) for v in values)
+    return tuple(float(f"{v:.12g}") for v in values)
+
+
+def _random_spec(key: str, spec: Any, where: str) -> RandomSpec:
+    if not isinstance(spec, dict):
+        raise ConfigError(f"{where} must be a table with random, low, high, count, got {spec!r}")
+    for k in spec:
+        if k not in _RANDOM_KEYS:
+            raise ConfigError(f"{where}: unknown key {k!r}; allowed: {', '.join(_RANDOM_KEYS)}")
+    for k in ("random", "low", "high", "count"):
+        if k not in spec:
+            raise ConfigError(f"{where}: missing {k!r}")
+    kind = spec["random"]
+    if kind not in _RANDOM_KINDS:
+        allowed = ", ".join(repr(k) for k in _RANDOM_KINDS)
+        raise ConfigError(f"{where}: random must be one of {allowed}, got {kind!r}")
+    count = _number(spec["count"], f"{where}: count", integer=True)
+    if count < 1:
+        raise ConfigError(f"{where}: count must be >= 1, got {count}")
+    low, high = spec["low"], spec["high"]
+    if is_number(low) and is_number(high):
+        for k in ("robots", "min_separation"):
+            if k in spec:
+                raise ConfigError(f"{where}: {k!r} applies to positions (low/high pairs) only")
+        lo, hi = _number(low, f"{where}: low"), _number(high, f"{where}: high")
+        if not lo < hi:
+            raise ConfigError(f"{where}: low must be < high, got {low!r} and {high!r}")
+        return RandomSpec(key, kind, float(lo), float(hi), count)
+    return _position_spec(key, kind, count, spec, where)
+
+
+def _position_spec(key: str, kind: str, count: int, spec: dict[str, Any], where: str) -> RandomSpec:
+    """A random entry of robot positions: ``low``/``high`` corners [m] and ``robots = n``."""
+    low, high = spec["low"], spec["high"]
+    pair = [isinstance(x, list) and len(x) == 2 for x in (low, high)]
+    if not all(pair):
+        raise ConfigError(
+            f"{where}: low and high must be numbers, or [x, y] corners with robots = n, "
+            f"got {low!r} and {high!r}"
+        )
+    lo2 = tuple(float(_number(x, f"{where}: low")) for x in low)
+    hi2 = tuple(float(_number(x, f"{where}: high")) for x in high)
+    if not all(a < b for a, b in zip(lo2, hi2, strict=True)):
+        raise ConfigError(f"{where}: low must be < high in x and y, got {low!r} and {high!r}")
+    if "robots" not in spec:
+        raise ConfigError(f"{where}: positions (low/high pairs) need robots = n")
+    robots = _number(spec["robots"], f"{where}: robots", integer=True)
+    if robots < 1:
+        raise ConfigError(f"{where}: robots must be >= 1, got {robots}")
+    sep = _number(spec.get("min_separation", 1.0), f"{where}: min_separation")
+    if sep < 0:
+        raise ConfigError(f"{where}: min_separation must be >= 0, got {sep!r}")
+    area = (hi2[0] - lo2[0]) * (hi2[1] - lo2[1])
+    if robots * math.pi * (sep / 2) ** 2 > 0.5 * area:
+        raise ConfigError(f"{where}: cannot place {robots} robots {sep:g} m apart in {area:g} m^2")
+    return RandomSpec(key, kind, lo2, hi2, count, robots=robots, min_separation=float(sep))
+
+
+# --- the scenario of a run ---------------------------------------------------------------------
+
+
+def scenario_data(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """The scenario dict of a run: ``base`` with the dotted-key ``overrides`` set by
+    :func:`mjswarm.scenarios.config.set_values` (a ``SECTION.kind`` that changes starts that
+    section afresh; test hooks are left out); validate it with ``scenario_from_dict``."""
+    from mjswarm.scenarios.config import set_values
+
+    return set_values(base, {k: v for k, v in overrides.items() if not k.startswith("_test.")})
+
+
+def check_runs(sweep: Sweep, runs: Iterable[Run]) -> dict[str, str]:
+    """Validate every run's scenario without simulating it: ``{run id: error}`` of the bad ones."""
+    from mjswarm.scenarios.config import scenario_from_dict
+
+    bad = {}
+    for run in runs:
+        try:
+            scenario_from_dict(scenario_data(sweep.base_data, run.overrides))
+        except Exception as e:  # whatever the worker would record as the failure
+            bad[run.id] = one_line(f"{type(e).__name__}: {e}")
+    return bad
