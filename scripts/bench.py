@@ -2,8 +2,11 @@
 
     .venv/bin/python scripts/bench.py [--quick] [--only step,...]
 
-step:  µs per physics step of the closed loop (callbacks installed: friction, field, controller,
-       drive limits) against a bare ``mj_step`` loop of the same compiled model, N = 3, 30, 300.
+step:    µs per physics step of a full recorded run (callbacks installed: friction, field,
+         controller, drive limits; every sample kept, contacts and divergence checked) against a
+         bare ``mj_step`` of the same compiled model stepped in C, N = 3, 30, 300.
+compile: cold (empty cache) and warm compile of the C callbacks, each in a new process.
+many:    paper-scenario runs/s: NumPy vs compiled, and compiled worlds on 1 and 2 threads.
 rerun: recording overhead, run with rerun recording / run without (paper scenario).
 video: rendered frames per second at 640x480 and 1280x720 (EGL, software).
 sweep: sweep throughput in runs/s with 1 and 2 worker processes, and the ratio.
@@ -16,34 +19,34 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported: off-screen rendering
 
 import argparse  # noqa: E402
-import time
+import time  # noqa: E402
 
-import mujoco
-import numpy as np
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
 
 from mjswarm.scenarios import layout, with_changes
 from mjswarm.sim.model import build_model, initial_data
 
 
 def _bare_us(model, steps):
+    """µs per step of a bare ``mj_step`` of ``model``, stepped in C (``nstep``), no callbacks."""
     data = initial_data(model)
     start = time.perf_counter()
-    for _ in range(steps):
-        mujoco.mj_step(model, data)
+    mujoco.mj_step(model, data, nstep=steps)
     return 1e6 * (time.perf_counter() - start) / steps
 
 
 def bench_step(quick: bool) -> None:
-    from mjswarm.sim.compiled import available
+    from mjswarm.sim.engine import available
     from mjswarm.studies.run import make_simulation
 
     backends = ("numpy", "numba") if available() else ("numpy",)
-    print("closed-loop step cost (paper field + PID, friction and limits in callbacks, phase")
-    print("tracker off), per backend; numba's compile (or cache load) is not in the step cost")
+    print("full recorded run (every sample kept, contacts and divergence checked), paper field +")
+    print("PID, all pairs sensed; µs per physics step against a bare mj_step of the same model")
     head = "".join(f" {b + ' [us]':>12} {'ratio':>6}" for b in backends)
     print(f"{'N':>5} {'bare mj_step [us]':>18}{head}")
     for n in (3, 30, 300):
-        steps = {3: 4000, 30: 2000, 300: 300}[n] // (4 if quick else 1)
+        steps = {3: 20000, 30: 5000, 300: 500}[n] // (4 if quick else 1)
         duration = steps * 0.001
         scenario = with_changes(layout(n, 1, seed=1), [f"duration={duration}"])
         model = build_model(scenario)
@@ -52,13 +55,52 @@ def bench_step(quick: bool) -> None:
         for backend in backends:
             make_simulation(scenario, model=model, backend=backend)  # compile / load once
             best = np.inf
-            for _ in range(3):
+            for _ in range(1 if backend == "numpy" and n == 300 else 3):
                 sim = make_simulation(scenario, model=model, backend=backend)
                 start = time.perf_counter()
                 sim.run()
-                best = min(best, 1e6 * (time.perf_counter() - start) / (steps + 1))
+                best = min(best, 1e6 * (time.perf_counter() - start) / steps)
             row += f" {best:12.2f} {best / bare:6.1f}"
         print(row)
+
+
+def bench_compile(quick: bool) -> None:
+    """Cold (empty cache folder) and warm compile of the C callbacks, each in a new process."""
+    import subprocess
+    import sys
+    import tempfile
+
+    code = "from mjswarm.sim import engine; engine.callbacks()"
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for label in ("cold (empty cache)", "warm (cache loaded)"):
+            start = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code], env=env, check=True)
+            print(f"compile the C callbacks, {label}: {time.perf_counter() - start:.1f} s "
+                  "(whole process, imports included)")  # fmt: skip
+
+
+def bench_many(quick: bool) -> None:
+    """Runs/s of the paper scenario: NumPy and compiled one at a time, compiled on 2 threads."""
+    from mjswarm.scenarios import load_scenario
+    from mjswarm.studies.run import run_many, run_scenario
+
+    duration = 10.0 if quick else 40.0
+    scenario = with_changes(load_scenario("paper"), [f"duration={duration}"])
+    start = time.perf_counter()
+    run_scenario(scenario, backend="numpy")
+    numpy_rate = 1 / (time.perf_counter() - start)
+    runs = [scenario] * (4 if quick else 8)
+    rates = {}
+    for threads in (1, 2):
+        run_many(runs[:1], threads=threads)  # compile / load once
+        start = time.perf_counter()
+        run_many(runs, threads=threads)
+        rates[threads] = len(runs) / (time.perf_counter() - start)
+    print(f"paper scenario, {duration:g} s runs: NumPy {numpy_rate:.2f} runs/s, compiled "
+          f"{rates[1]:.2f} runs/s ({rates[1] / numpy_rate:.0f} x NumPy)")  # fmt: skip
+    print(f"compiled worlds on threads (run_many): 1 thread {rates[1]:.2f} runs/s, 2 threads "
+          f"{rates[2]:.2f} runs/s, ratio {rates[2] / rates[1]:.2f}")  # fmt: skip
 
 
 def bench_rerun(quick: bool) -> None:
@@ -90,7 +132,14 @@ def bench_sweep(quick: bool) -> None:
           f"runs/s, ratio {two / one:.2f}")  # fmt: skip
 
 
-BENCHES = {"step": bench_step, "rerun": bench_rerun, "video": bench_video, "sweep": bench_sweep}
+BENCHES = {
+    "step": bench_step,
+    "compile": bench_compile,
+    "many": bench_many,
+    "rerun": bench_rerun,
+    "video": bench_video,
+    "sweep": bench_sweep,
+}
 
 
 def main() -> None:

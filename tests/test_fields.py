@@ -471,27 +471,3 @@ def test_good_parameters_are_accepted():
 def test_bad_state_shapes_raise(pos, vel, target, obstacles, message):
     with pytest.raises(ValueError, match=re.escape(message)):
         fields.Merheb2018().reference(pos, vel, target, obstacles)
-
-
-# --- compile-ready hot path -------------------------------------------------------------------
-
-
-@pytest.mark.slow
-def test_plain_functions_compile_with_numba(monkeypatch):
-    """The same source compiles with numba and gives the same numbers (about 45 s to compile)."""
-    import numba
-
-    rng = np.random.default_rng(6)
-    pos, vel = rng.normal(0.0, 4.0, (2, 5, 2))
-    target, obstacles = np.array([1.0, -2.0]), rng.normal(0.0, 4.0, (2, 2))
-    for function, params in VARIANTS.values():
-        compiled = numba.njit(function)
-        for obs in (obstacles, NO_OBSTACLES):
-            got = compiled(pos, vel, target, obs, **params, sensing_range=6.0)
-            expected = function(pos, vel, target, obs, **params, sensing_range=6.0)
-            for a, b in zip(got, expected, strict=True):
-                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
-    v_ref, dv_ref = rng.normal(0.0, 10.0, (2, 5, 2))
-    got = numba.njit(fields.clip_speed)(v_ref, dv_ref, 5.0)
-    for a, b in zip(got, fields.clip_speed(v_ref, dv_ref, 5.0), strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)

@@ -99,8 +99,8 @@ def events(chunks, entity: str) -> list[tuple[int, str, str]]:
 
 @pytest.fixture(scope="module")
 def paper12(tmp_path_factory):
-    """A 12 s paper run (3 chunks of the simulation's 5000 samples: gathering and the start of
-    obstacle avoidance) recorded while it runs."""
+    """A 12 s paper run (12 chunks of the simulation's default 1000 samples: gathering and the
+    start of obstacle avoidance) recorded while it runs."""
     scenario = with_changes(load_scenario("paper"), ["duration=12.0"])
     path = tmp_path_factory.mktemp("rec") / "paper.rrd"
     with Recording(rrd=str(path)) as rec:
@@ -149,7 +149,7 @@ def test_positions_and_timelines_equal_the_trajectory(paper12):
 def test_streamed_chunk_by_chunk(paper12):
     _, _, chunks = paper12
     batches = [b for s, b in chunks["/runs/pid/arena/robots"] if not s]
-    assert len(batches) == 3  # 12 001 samples in chunks of 5000: 0-4999, 5000-9999, 10000-12000
+    assert len(batches) == 12  # 12 001 samples in chunks of 1000, the last with the final sample
 
 
 def test_distances_equal_the_trajectory(paper12):

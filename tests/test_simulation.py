@@ -179,12 +179,12 @@ def test_state_advances_once_per_step_despite_mj_forward():
     sim = _sim(CountingController())
     sim.run()
     # 100 steps + the final mj_forward: the state committed at the last call is step 100's
-    assert sim._state[0] == sim.n_steps
+    assert sim.world.state[0] == sim.n_steps
     # an extra mj_forward at the same time does not advance it
-    with installed_callbacks(sim._control, sim._passive):
+    with installed_callbacks(*sim.world.callbacks()):
         mujoco.mj_forward(sim.model, sim.data)
         mujoco.mj_forward(sim.model, sim.data)
-    assert sim._state[0] == sim.n_steps
+    assert sim.world.state[0] == sim.n_steps
 
 
 def test_same_seed_same_trajectory():

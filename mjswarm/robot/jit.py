@@ -1,9 +1,10 @@
 """The hot path's one compile marker: :func:`jit` registers a plain function with numba so that
-compiled code can call it (``numba.extending.register_jitable``), and leaves it a plain Python
-function for the NumPy backend and the tests. Without numba it is the identity.
+the compiled C callbacks can call it (``numba.extending.register_jitable``), and leaves it a
+plain Python function for the tests. Without numba it is the identity.
 
-Kernels marked with it are plain functions over float arrays and scalars: no Python objects,
-dicts, strings or exceptions, and numpy's floating-point semantics (division by zero gives inf).
+Functions marked with it (the scalar loop of :mod:`mjswarm.robot.onboard` and the kinds' scalar
+gains) take floats and float arrays only: no Python objects, dicts, strings or exceptions, and
+numpy's floating-point semantics (division by zero gives inf).
 """
 
 from __future__ import annotations

@@ -26,7 +26,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjswarm.checks import ConfigError, number
-from mjswarm.robot.jit import jit
 
 
 @dataclass(frozen=True)
@@ -54,14 +53,12 @@ class Plant:
         return (self.friction, self.mass, *limits)
 
 
-@jit
 def friction_force(vel: np.ndarray, friction: float) -> np.ndarray:
     """Quadratic friction ``-c |v| v`` [N] for velocities ``vel`` (N, 2) [m/s]."""
     speed = np.sqrt(vel[:, 0] ** 2 + vel[:, 1] ** 2)
     return -friction * speed[:, None] * vel
 
 
-@jit
 def saturate_norm(u: np.ndarray, max_norm: float) -> np.ndarray:
     """Scale each row of ``u`` (N, 2) down to norm ``max_norm`` if above, keeping direction."""
     norm = np.sqrt(u[:, 0] ** 2 + u[:, 1] ** 2)
@@ -69,7 +66,6 @@ def saturate_norm(u: np.ndarray, max_norm: float) -> np.ndarray:
     return u * scale[:, None]
 
 
-@jit
 def limit_speed(
     u: np.ndarray,
     vel: np.ndarray,
@@ -110,7 +106,6 @@ def limit_speed(
     return u * lam[:, None]
 
 
-@jit
 def drive_force(
     u: np.ndarray,
     vel: np.ndarray,

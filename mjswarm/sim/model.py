@@ -17,6 +17,8 @@ import mujoco
 import numpy as np
 
 from mjswarm import palette
+from mjswarm.robot import law as robot_law
+from mjswarm.robot import onboard
 from mjswarm.scenarios.config import Scenario
 from mjswarm.sim.callbacks import installed_callbacks
 
@@ -66,9 +68,18 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     for name in ("pad", "pole"):
         arena.geom(f"target/{name}").rgba = palette.rgba(palette.TARGET)
 
+    arena.nuserdata = userdata_size(scenario)
     qpos = np.asarray(scenario.robots.initial, dtype=float).ravel()
     arena.add_key(name=KEYFRAME, qpos=qpos, qvel=np.zeros_like(qpos), ctrl=np.zeros_like(qpos))
     return arena
+
+
+def userdata_size(scenario: Scenario) -> int:
+    """The ``userdata`` words the compiled callbacks need for ``scenario`` (the world's memory
+    of :mod:`mjswarm.robot.onboard`); 0 for kinds without compiled kernels."""
+    if not robot_law.compiled(scenario.field, scenario.controller):
+        return 0
+    return onboard.size(robot_law.Law.of(scenario), scenario.n_robots)
 
 
 def build_model(scenario: Scenario) -> mujoco.MjModel:

@@ -2,20 +2,24 @@
 
 * ``mjcb_passive`` adds the plant's friction ``-c |v| v`` to ``qfrc_passive``.
 * ``mjcb_control`` is each robot's on-board loop: it reads the robot's own position and velocity,
-  asks the reference source (a potential field, or a fixed step) for ``v_ref`` and its time
-  derivative, runs the speed controller and writes the drive force (saturated, speed-limited:
-  :func:`mjswarm.robot.plant.drive_force`) into ``ctrl``. That loop is a *control law*: either
-  composed here from a reference source and a controller object (any Python objects; the NumPy
-  backend), or given whole, e.g. the compiled :class:`mjswarm.robot.law.Law` (the numba backend).
+  gets ``v_ref`` and its time derivative from the field, runs the speed controller and writes
+  the drive force (saturated, speed-limited) into ``ctrl``.
 
-MuJoCo calls both callbacks from ``mj_forward`` too, so the controller is a pure function of
-(state, inputs); its new state is committed only when ``data.time`` has moved on, which makes a
-repeated call at the same time idempotent and advances the state exactly once per physics step.
-Callbacks are process-global: :func:`installed_callbacks` installs them only around a run and
-always restores the previous ones, and models are compiled before it is entered.
+Two backends run the same loop. ``"numba"``: the compiled C callbacks of
+:mod:`mjswarm.sim.engine` (no Python per step; the law lives in the world's ``userdata``).
+``"numpy"``: :class:`PythonWorld`'s Python callbacks around a :class:`ComposedLaw` of NumPy
+objects, the readable reference (and the only one for kinds without compiled kernels).
 
-Sample ``k`` of a :class:`Trajectory` is the state at ``t_k = k dt`` with the reference and the
-force computed from it (applied over ``[t_k, t_k + dt]``).
+Both step ``mj_step(m, d, nstep)`` in chunks; on every new time the control callback commits the
+controller state of the previous step (``mj_forward`` also calls the callbacks: a repeated call
+at the same time is idempotent) and records one sample row (:mod:`mjswarm.sim.samples`). After
+each chunk the simulation copies the rows into the :class:`Trajectory`, logs contact onsets,
+checks divergence (non-finite or beyond 1e6 m or m/s, MuJoCo's bad-state warnings, the compiled
+law's status word), feeds the observers and reports progress.
+
+Sample ``k`` is the state at ``t_k = k dt`` with the reference and the force computed from it
+(applied over ``[t_k, t_k + dt]``); ``record_every`` keeps every so many (the last is always
+kept). Callbacks are process-global: they are installed only around a run and restored after.
 """
 
 from __future__ import annotations
@@ -27,8 +31,10 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
+from mjswarm.robot import law as robot_law
 from mjswarm.robot.controllers.common import SpeedController
 from mjswarm.robot.plant import Plant, drive_force, friction_force
+from mjswarm.sim import engine, samples
 from mjswarm.sim.callbacks import installed_callbacks
 from mjswarm.sim.model import initial_data
 from mjswarm.sim.trajectory import SimulationError, Trajectory
@@ -36,6 +42,7 @@ from mjswarm.sim.trajectory import SimulationError, Trajectory
 __all__ = [
     "ComposedLaw",
     "ConstantForce",
+    "PythonWorld",
     "Simulation",
     "SimulationError",
     "Trajectory",
@@ -43,36 +50,13 @@ __all__ = [
     "zero_reference",
 ]
 
-DIVERGENCE_LIMIT = 1e6  # [m], [m/s]: a robot farther or faster than this has diverged
-_BAD_STATE = [  # MuJoCo warnings after which it silently resets state or zeroes controls
-    int(mujoco.mjtWarning.mjWARN_BADQPOS),
-    int(mujoco.mjtWarning.mjWARN_BADQVEL),
-    int(mujoco.mjtWarning.mjWARN_BADQACC),
-    int(mujoco.mjtWarning.mjWARN_BADCTRL),
-]
-_BAD_STATE_INDEX = np.array(_BAD_STATE)
+DIVERGENCE_LIMIT = samples.DIVERGENCE_LIMIT
+CHUNK_FLOATS = 4_000_000  # [-] a chunk's buffer holds at most this many floats (32 MB)
 
 
 class ReferenceSource(Protocol):
     def __call__(self, t: float, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reference velocities (N, 2) [m/s] and their time derivatives (N, 2) [m/s^2]."""
-        ...
-
-
-class ControlLaw(Protocol):
-    """The whole on-board loop in one call: reference, controller and drive limits."""
-
-    def initial_state(self, n_robots: int) -> np.ndarray: ...
-
-    def control(
-        self, state: np.ndarray, t: float, pos: np.ndarray, vel: np.ndarray, dt: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(u, new_state, v_ref)``: applied force (N, 2) [N], the controller state after this
-        step (``state`` is not mutated) and the reference velocity (N, 2) [m/s]."""
-        ...
-
-    def friction(self, vel: np.ndarray) -> np.ndarray:
-        """The plant's friction force (N, 2) [N] at velocities ``vel`` (N, 2) [m/s]."""
         ...
 
 
@@ -82,8 +66,7 @@ class SampleObserver(Protocol):
 
 class ChunkObserver(Protocol):
     def on_chunk(self, traj: Trajectory, lo: int, hi: int) -> None:
-        """Samples ``lo:hi`` of ``traj`` are final (called every ``chunk`` samples and at the
-        end, also when the run fails)."""
+        """Samples ``lo:hi`` of ``traj`` are final (after every chunk, also when the run fails)."""
         ...
 
 
@@ -109,8 +92,6 @@ class ComposedLaw:
     """The control law of a reference source, a speed controller and the plant's drive limits
     (:func:`mjswarm.robot.plant.drive_force`) and friction, all plain Python / NumPy."""
 
-    backend = "numpy"
-
     def __init__(self, plant: Plant, reference: ReferenceSource, controller: SpeedController):
         self.plant = plant
         self.reference = reference
@@ -120,6 +101,7 @@ class ComposedLaw:
         return self.controller.initial_state(n_robots)
 
     def control(self, state, t, pos, vel, dt):
+        """``(u, new_state, v_ref)``: force (N, 2) [N], state after this step, v_ref (N, 2)."""
         v_ref, dv_ref = self.reference(t, pos, vel)
         u_cmd, new_state = self.controller.force(state, vel, v_ref, dv_ref, dt)
         p = self.plant
@@ -130,38 +112,85 @@ class ComposedLaw:
         return friction_force(vel, self.plant.friction)
 
 
+class PythonWorld:
+    """The Python reference callbacks of one world: a :class:`ComposedLaw` (or any object with
+    its methods) in ``mjcb_control`` / ``mjcb_passive``, recording the rows the compiled engine
+    records. After MuJoCo resets a bad state (time goes back) it stops, as the engine does."""
+
+    def __init__(self, law, d: mujoco.MjData, n_robots: int, dt: float, *, rows: int,
+                 record_every: int = 1):  # fmt: skip
+        self.law, self.n, self.dt, self.every = law, n_robots, dt, record_every
+        self.buffer = samples.new_buffer(rows, n_robots)
+        self.state = self.pending = law.initial_state(n_robots)
+        self.state_time = -math.inf
+        self.sample = 0
+        self.stopped = False
+        self.v_ref = self.u = np.zeros((n_robots, 2))
+
+    def control(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        if self.stopped or d.time < self.state_time:
+            self.stopped = True
+            return
+        n = self.n
+        pos, vel = d.qpos.reshape(n, 2), d.qvel.reshape(n, 2)
+        new = d.time != self.state_time
+        if new:  # a new physics step: commit the last step's state
+            self.state, self.state_time = self.pending, d.time
+        self.u, self.pending, self.v_ref = self.law.control(self.state, d.time, pos, vel, self.dt)
+        d.ctrl[:] = self.u.ravel()
+        if new:
+            if self.sample % self.every == 0:
+                geoms = list(zip(d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon], strict=True))
+                samples.write_row(self.buffer, n, d.time, pos, vel, self.v_ref, self.u, d.ncon,
+                                  geoms)  # fmt: skip
+            self.sample += 1
+
+    def passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        if not self.stopped:
+            d.qfrc_passive[:] += self.law.friction(d.qvel.reshape(self.n, 2)).ravel()
+
+    def callbacks(self):
+        return self.control, self.passive
+
+    def status(self) -> int:
+        return 0
+
+    def record_all(self) -> None:
+        self.every = 1
+
+
 class Simulation:
     """One closed-loop run of a compiled swarm model.
 
     Args:
         model: compiled model from :func:`mjswarm.sim.model.build_model`.
-        plant: the robots' plant parameters (friction, limits, mass).
+        plant: the robots' plant parameters (with ``reference`` and ``controller``).
         reference: the reference source (field or step), called inside ``mjcb_control``.
         controller: the speed controller.
-        law: instead of ``reference`` and ``controller``, the whole control law (e.g. the
-            compiled :class:`mjswarm.robot.law.Law` of :func:`mjswarm.studies.run.make_law`
-            with ``backend="numba"``), which also gives the passive callback its friction.
+        law: instead, the whole control law: a packed :class:`mjswarm.robot.law.Law` runs in
+            the compiled C callbacks, a :class:`ComposedLaw` in the Python ones.
         duration: simulated time [s]; must be a whole number of ``model.opt.timestep``.
-        observers: objects with ``update(t, pos)`` fed every sample (e.g. the phase tracker).
-        chunk_observers: objects with ``on_chunk(traj, lo, hi)`` fed every ``chunk`` samples
-            (streaming outputs such as a live rerun viewer).
-        chunk: samples per chunk [-].
-        progress: optional ``progress(fraction)`` called about 100 times per run.
+        observers: objects with ``update(t, pos)`` fed every recorded sample.
+        chunk_observers: objects with ``on_chunk(traj, lo, hi)`` fed after every chunk.
+        chunk: recorded samples per chunk (default: about 2 % of the run, within 32 MB).
+        progress: optional ``progress(fraction)`` called after every chunk.
+        record_every: keep one sample in so many physics steps (the last one is always kept).
     """
 
     def __init__(
         self,
         model: mujoco.MjModel,
         *,
-        plant: Plant,
+        plant: Plant | None = None,
         reference: ReferenceSource | None = None,
         controller: SpeedController | None = None,
-        law: ControlLaw | None = None,
+        law=None,
         duration: float,
         observers: Sequence[SampleObserver] = (),
         chunk_observers: Sequence[ChunkObserver] = (),
-        chunk: int = 5000,
+        chunk: int | None = None,
         progress: Callable[[float], None] | None = None,
+        record_every: int = 1,
     ):
         if model.opt.integrator != mujoco.mjtIntegrator.mjINT_EULER:
             raise ValueError(
@@ -180,133 +209,120 @@ class Simulation:
             raise ValueError(
                 f"duration {duration!r} s is not a whole number of timesteps {self.dt!r} s"
             )
+        if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
+            raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
         self.n_steps = round(n_steps)
         self.n_robots = model.nu // 2
+        self.record_every = record_every
+        self.n_samples = self.n_steps // record_every + 1 + (self.n_steps % record_every > 0)
+        width = samples.row_width(self.n_robots)
+        default = max(1000, self.n_samples // 50)
+        self.chunk = max(1, min(int(chunk or default), self.n_samples, CHUNK_FLOATS // width))
         self.observers = list(observers)
         self.chunk_observers = list(chunk_observers)
-        self.chunk = int(chunk)
         self.progress = progress
+        self.compiled = isinstance(self.law, robot_law.Law)
         self.data = initial_data(model)
-        self._last_v_ref = np.zeros((self.n_robots, 2))
-        self._last_u = np.zeros((self.n_robots, 2))
-        self._reset_state()
+        self.world = self._world()
 
-    def _reset_state(self) -> None:
-        self._state = self.law.initial_state(self.n_robots)
-        self._pending = self._state
-        self._state_time = -math.inf
+    def _world(self):
+        args = (self.law, self.data, self.n_robots, self.dt)
+        options = {"rows": self.chunk, "record_every": self.record_every}
+        if self.compiled:
+            return engine.World(*args, **options)
+        return PythonWorld(*args, **options)
 
-    # --- the callbacks -------------------------------------------------------------------------
-    def _control(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        n = self.n_robots
-        pos = data.qpos.reshape(n, 2)
-        vel = data.qvel.reshape(n, 2)
-        if data.time != self._state_time:  # a new physics step: commit the last step's state
-            self._state = self._pending
-            self._state_time = data.time
-        u, self._pending, v_ref = self.law.control(self._state, data.time, pos, vel, self.dt)
-        data.ctrl[:] = u.ravel()
-        self._last_v_ref = v_ref
-        self._last_u = u
-
-    def _passive(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        vel = data.qvel.reshape(self.n_robots, 2)
-        data.qfrc_passive[:] += self.law.friction(vel).ravel()
-
-    # --- the loop ------------------------------------------------------------------------------
-    def run(self) -> Trajectory:
+    def run(self, *, install_callbacks: bool = True) -> Trajectory:
         """Simulate ``duration`` seconds from the initial keyframe and return every sample.
 
+        Args:
+            install_callbacks: install this world's callbacks around the run (and restore the
+                previous ones after); ``False`` when the caller has installed the compiled
+                ones for several worlds on threads (:func:`mjswarm.studies.run.run_many`).
+
         Raises:
-            SimulationError: a robot's state became non-finite or left the arena; the
-                exception's ``partial`` holds the samples up to that moment.
+            SimulationError: a robot's state became non-finite or left the arena, or the law
+                computed a non-finite force; ``partial`` holds the samples up to then.
         """
-        n, steps = self.n_robots, self.n_steps
-        t = np.arange(steps + 1) * self.dt
-        traj = Trajectory(
-            t=t,
-            pos=np.empty((steps + 1, n, 2)),
-            vel=np.empty((steps + 1, n, 2)),
-            v_ref=np.empty((steps + 1, n, 2)),
-            u=np.empty((steps + 1, n, 2)),
-        )
-        m, d = self.model, self.data
-        self._reset_state()
-        touching: set[tuple[int, int]] = set()
-        report_every = max(1, steps // 100)
-        flushed = 0
+        n, total = self.n_robots, self.n_samples
+        steps = np.arange(0, self.n_steps + 1, self.record_every)
+        if steps[-1] != self.n_steps:
+            steps = np.append(steps, self.n_steps)
+        t = steps * self.dt  # k dt, as the samples are meant (MuJoCo's own time adds dt up)
+        traj = Trajectory(t, *(np.empty((total, n, 2)) for _ in range(4)))
+        self._filled, self._flushed, self._touching = 0, 0, set()
+        self._warnings = self.data.warning.number[list(samples.BAD_STATE)].copy()
+        if not install_callbacks:
+            return self._steps(traj)
+        with installed_callbacks(*self.world.callbacks()):
+            return self._steps(traj)
 
-        def flush(hi: int) -> None:
-            nonlocal flushed
-            if hi > flushed:
-                for obs in self.chunk_observers:
-                    obs.on_chunk(traj, flushed, hi)
-                flushed = hi
-
-        with installed_callbacks(self._control, self._passive):
-            for k in range(steps + 1):
-                pos = d.qpos.reshape(n, 2)
-                traj.pos[k] = pos
-                traj.vel[k] = d.qvel.reshape(n, 2)
-                if _diverged(d):
-                    partial = traj.head(k)
-                    flush(k)
-                    raise SimulationError(_divergence_message(d, n), partial)
-                for obs in self.observers:
-                    obs.update(t[k], traj.pos[k])
-                if k < steps:
-                    mujoco.mj_step(m, d)  # runs the callbacks at t_k, then integrates
-                else:
-                    mujoco.mj_forward(m, d)  # reference and force at the final sample
-                traj.v_ref[k] = self._last_v_ref
-                traj.u[k] = self._last_u
-                if d.ncon:
-                    touching = _new_contacts(m, d, touching, traj.collisions)
-                elif touching:
-                    touching = set()
-                if self.progress is not None and k % report_every == 0:
-                    self.progress(k / steps)
-                if self.chunk_observers and (k + 1) % self.chunk == 0:
-                    flush(k + 1)
-        flush(steps + 1)
+    def _steps(self, traj: Trajectory) -> Trajectory:
+        m, d, total = self.model, self.data, len(traj)
+        done = 0
+        while done < self.n_steps:
+            nstep = min(self.chunk * self.record_every, self.n_steps - done)
+            mujoco.mj_step(m, d, nstep)  # runs the callbacks at every t_k, then integrates
+            done += nstep
+            self._consume(traj, after_step=True)
+            if done < self.n_steps:  # the last chunk goes out with the final sample
+                self._flush(traj)
+            if self.progress is not None:
+                self.progress(done / self.n_steps)
+        self.world.record_all()
+        mujoco.mj_forward(m, d)  # reference and force at the final sample
+        self._consume(traj, after_step=False)
+        self._flush(traj)
         if self.progress is not None:
             self.progress(1.0)
-        return traj
+        return traj.head(self._filled) if self._filled < total else traj
 
+    def _consume(self, traj: Trajectory, *, after_step: bool) -> None:
+        """Move the chunk's rows into ``traj``; log contacts; stop on divergence."""
+        buf, lo = self.world.buffer, self._filled
+        rows = samples.read_rows(buf, self.n_robots)
+        bad = samples.first_diverged(rows)
+        keep = len(rows["t"]) if bad is None else bad
+        hi = min(lo + keep, len(traj))
+        for name in ("pos", "vel", "v_ref", "u"):
+            getattr(traj, name)[lo:hi] = rows[name][: hi - lo]
+        buf[0] = 0
+        self._filled = hi
+        if hi > lo:
+            self._last_time = float(rows["t"][hi - lo - 1])  # MuJoCo's own time of the sample
+        self._touching = samples.contact_onsets(
+            self.model, {k: v[: hi - lo] for k, v in rows.items()}, self.dt, self._touching,
+            traj.collisions, after_step=after_step)  # fmt: skip
+        for obs in self.observers:
+            for k in range(lo, hi):
+                obs.update(traj.t[k], traj.pos[k])
+        self._check(traj, rows, bad)
 
-def _diverged(d: mujoco.MjData) -> bool:
-    """A non-finite position, a position or speed component beyond ``DIVERGENCE_LIMIT``, or a
-    bad-state warning. One reduction covers both "finite" and "within the limit" for ``qpos``:
-    ``max |q| <= limit`` is false for NaN and inf."""
-    return (
-        not np.abs(d.qpos).max() <= DIVERGENCE_LIMIT
-        or np.abs(d.qvel).max() > DIVERGENCE_LIMIT
-        or any(d.warning.number[_BAD_STATE_INDEX].tolist())
-    )
+    def _flush(self, traj: Trajectory) -> None:
+        """Give the chunk observers the samples recorded since they last heard."""
+        lo, hi = self._flushed, self._filled
+        if hi > lo:
+            for obs in self.chunk_observers:
+                obs.on_chunk(traj, lo, hi)
+        self._flushed = hi
 
-
-def _divergence_message(d: mujoco.MjData, n: int) -> str:
-    pos, vel = d.qpos.reshape(n, 2), d.qvel.reshape(n, 2)
-    size = np.maximum(np.abs(pos).max(axis=1), np.abs(vel).max(axis=1) / 1e3)
-    bad = ~np.isfinite(pos).all(axis=1) | ~np.isfinite(vel).all(axis=1) | (size > 1e3)
-    i = int(np.argmax(bad)) if bad.any() else int(np.argmax(np.abs(vel).max(axis=1)))
-    warned = [mujoco.mjtWarning(w).name for w in _BAD_STATE if d.warning.number[w] > 0]
-    why = f"; MuJoCo warned {', '.join(warned)}" if warned else ""
-    return (
-        f"run diverged at t = {d.time:.3f} s: robot {i} is at {pos[i].tolist()} m moving at "
-        f"{vel[i].tolist()} m/s (non-finite or beyond {DIVERGENCE_LIMIT:g}){why}"
-    )
-
-
-def _new_contacts(
-    m: mujoco.MjModel, d: mujoco.MjData, touching: set, events: list
-) -> set[tuple[int, int]]:
-    """Record the onset of every contact pair (robot-robot or robot-obstacle: the floor and the
-    markers never collide)."""
-    now = set()
-    for g1, g2 in zip(d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon], strict=True):
-        pair = (int(min(g1, g2)), int(max(g1, g2)))
-        now.add(pair)
-        if pair not in touching:
-            events.append((float(d.time), m.geom(pair[0]).name, m.geom(pair[1]).name))
-    return now
+    def _check(self, traj: Trajectory, rows, bad: int | None) -> None:
+        warned = samples.warned(self.data, self._warnings)
+        status = self.world.status()
+        if bad is None and not warned and not status:
+            return
+        why = f"; MuJoCo warned {', '.join(warned)}" if warned else ""
+        if status:
+            why += "; the compiled law computed a non-finite force or reference"
+        if bad is not None:
+            why = f" (non-finite or beyond {DIVERGENCE_LIMIT:g}){why}"
+            t, pos, vel, u = (rows[k][bad] for k in ("t", "pos", "vel", "u"))
+        elif self._filled:  # MuJoCo reset the state: the last sample before it is the last sane
+            k = self._filled - 1
+            why = f" (its last state before MuJoCo reset the simulation){why}"
+            t, pos, vel, u = self._last_time, traj.pos[k], traj.vel[k], traj.u[k]
+        else:
+            t, pos, vel, u = self.data.time, *(np.zeros((self.n_robots, 2)),) * 3
+        message = samples.divergence_message(float(t), pos, vel, u, why)
+        self._flush(traj)
+        raise SimulationError(message, traj.head(self._filled))

@@ -1,7 +1,7 @@
 """One swarm run of a scenario: field + controller in the MuJoCo loop, phases, summary.
 
 ``run_scenario(scenario)`` compiles the model, runs the closed loop with the online
-:class:`~mjswarm.analysis.phases.PhaseTracker` as an observer and returns a :class:`RunResult` whose
+:class:`~mjswarm.analysis.phases.PhaseTracker`'s offline twin and returns a :class:`RunResult` whose
 ``summary()`` is what ``mjswarm run --json`` prints (seconds and metres; ``None`` for a phase
 that never happened).
 
@@ -27,17 +27,19 @@ from mjswarm.analysis.phases import EVENT_KINDS, Phases, PhaseTracker, phases_fr
 from mjswarm.robot import law
 from mjswarm.robot.fields import clip_speed
 from mjswarm.scenarios.config import ConfigError, Scenario
-from mjswarm.sim import compiled
+from mjswarm.sim import engine
+from mjswarm.sim.callbacks import installed_callbacks
 from mjswarm.sim.model import build_model
 from mjswarm.sim.simulation import (
     ChunkObserver,
     ComposedLaw,
     SampleObserver,
     Simulation,
+    SimulationError,
     Trajectory,
 )
 
-BACKENDS = compiled.BACKENDS  # ("numba", "numpy")
+BACKENDS = ("numba", "numpy")
 
 
 def default_backend(scenario: Scenario | None = None) -> str:
@@ -45,7 +47,7 @@ def default_backend(scenario: Scenario | None = None) -> str:
     kernels), else ``"numpy"``: no error, numba is optional."""
     if scenario is not None and not law.compiled(scenario.field, scenario.controller):
         return "numpy"
-    return "numba" if compiled.available() else "numpy"
+    return "numba" if engine.available() else "numpy"
 
 
 def check_backend(backend: str | None, scenario: Scenario | None = None) -> str:
@@ -60,7 +62,7 @@ def check_backend(backend: str | None, scenario: Scenario | None = None) -> str:
     if backend not in BACKENDS:
         names = ", ".join(repr(b) for b in BACKENDS)
         raise ConfigError(f"backend must be one of {names}, got {backend!r}")
-    if backend == "numba" and not compiled.available():
+    if backend == "numba" and not engine.available():
         raise ConfigError("backend 'numba' needs the numba package, which does not import here")
     if backend == "numba" and scenario is not None:
         if not law.compiled(scenario.field, scenario.controller):
@@ -104,14 +106,8 @@ def make_law(scenario: Scenario, backend: str | None = None):
     backend = check_backend(backend, scenario)
     if backend == "numpy":
         return ComposedLaw(scenario.plant, make_reference(scenario), scenario.controller)
-    return compiled.compiled_law(
-        scenario.field,
-        scenario.controller,
-        scenario.plant,
-        scenario.formation.desired_distance,
-        _target(scenario),
-        _obstacles(scenario),
-    )
+    engine.callbacks()  # compiled now (or loaded from the disk cache), not on the first step
+    return law.Law.of(scenario)
 
 
 def _phase_params(scenario: Scenario) -> dict[str, float]:
@@ -145,12 +141,14 @@ def make_simulation(
     chunk_observers: Sequence[ChunkObserver] = (),
     progress: Callable[[float], None] | None = None,
     backend: str | None = None,
+    record_every: int = 1,
 ) -> Simulation:
     """The closed-loop simulation of ``scenario`` (field reference + speed controller).
 
     Args:
         backend: ``"numba"``, ``"numpy"`` or ``None`` for :func:`default_backend` (see the
             module docstring).
+        record_every: keep one sample in so many physics steps (long or large runs).
 
     Raises:
         ConfigError: a bad scenario value or backend.
@@ -163,6 +161,7 @@ def make_simulation(
         observers=observers,
         chunk_observers=chunk_observers,
         progress=progress,
+        record_every=record_every,
     )
 
 
@@ -229,28 +228,70 @@ def run_scenario(
     chunk_observers: Sequence[ChunkObserver] = (),
     progress: Callable[[float], None] | None = None,
     backend: str | None = None,
+    record_every: int = 1,
 ) -> RunResult:
-    """Simulate ``scenario`` and track its phases online.
+    """Simulate ``scenario``; its phases come from the recorded trajectory (offline, which
+    equals the online tracker exactly).
 
     Args:
         backend: ``"numba"``, ``"numpy"`` or ``None`` for :func:`default_backend`; both give the
-            same run (within 1e-9 m), ``"numba"`` several times faster.
+            same run (within 1e-9 m), ``"numba"`` at the engine's speed.
+        record_every: keep one sample in so many physics steps.
 
     Raises:
         SimulationError: the run diverged; ``partial`` holds the samples up to then.
         ConfigError: a bad scenario value or backend.
     """
-    tracker = make_tracker(scenario)
     sim = make_simulation(
         scenario,
-        observers=[tracker, *observers],
+        observers=observers,
         chunk_observers=chunk_observers,
         progress=progress,
         backend=backend,
+        record_every=record_every,
     )
     start = time.perf_counter()
     traj = sim.run()
-    return RunResult(scenario, traj, tracker.finish(), time.perf_counter() - start)
+    wall = time.perf_counter() - start
+    return RunResult(scenario, traj, offline_phases(scenario, traj), wall)
+
+
+def run_many(
+    scenarios: Sequence[Scenario],
+    *,
+    threads: int = 2,
+    backend: str | None = None,
+    record_every: int = 1,
+) -> list[RunResult | SimulationError]:
+    """Run several worlds in one process, ``threads`` at a time: the compiled callbacks are
+    reentrant and MuJoCo steps without the GIL. Each result is bit-identical to the world run
+    alone; a world that diverges gives its :class:`SimulationError` in its place and the others
+    finish. The NumPy backend's Python callbacks are one global slot, so it runs one at a time.
+
+    Raises:
+        ConfigError: a bad backend, or ``threads`` < 1.
+    """
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ConfigError(f"threads must be an integer >= 1, got {threads!r}")
+    sims = [make_simulation(s, backend=backend, record_every=record_every) for s in scenarios]
+    if any(not sim.compiled for sim in sims):
+        threads = 1
+
+    def one(k: int) -> RunResult | SimulationError:
+        start = time.perf_counter()
+        try:
+            traj = sims[k].run(install_callbacks=threads == 1)
+        except SimulationError as e:
+            return e
+        wall = time.perf_counter() - start
+        return RunResult(scenarios[k], traj, offline_phases(scenarios[k], traj), wall)
+
+    if threads == 1:
+        return [one(k) for k in range(len(sims))]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with installed_callbacks(*engine.pointers()), ThreadPoolExecutor(threads) as pool:
+        return list(pool.map(one, range(len(sims))))
 
 
 def format_summary(summary: dict[str, Any]) -> str:

@@ -36,7 +36,6 @@ DERIVATIVES = {"difference": DERIVATIVE_DIFFERENCE, "filtered": DERIVATIVE_FILTE
 DERIVATIVE_STARTS = {"zero": START_ZERO, "kick": START_KICK}
 
 
-@jit
 def pid_force(e, integral, e_prev, d_filt, has_prev, dt, kp, ki, kd, derivative, start, tau):
     """PID force of eq. (13) on errors ``e = v_ref - v`` (N, 2) [m/s].
 
@@ -66,7 +65,6 @@ def pid_force(e, integral, e_prev, d_filt, has_prev, dt, kp, ki, kd, derivative,
     return u, integral_new, e.copy(), d_new
 
 
-@jit
 def kernel(state, vel, v_ref, dt, p):
     """One PID step on the (4, N, 2) state with the packed parameters ``p`` of :meth:`PID.pack`.
 

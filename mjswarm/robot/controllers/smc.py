@@ -44,7 +44,6 @@ PAPER_FRICTION = 0.01  # [N s^2/m^2] the model's c when the controller stands al
 PAPER_MASS = 1.0  # [kg]
 
 
-@jit
 def switching_per_axis(s, kind, k_sw, omega):
     """Scalar switching functions of eqs. (18)-(20) applied element-wise to ``s``."""
     if kind == SWITCH_SIGN:
@@ -54,7 +53,6 @@ def switching_per_axis(s, kind, k_sw, omega):
     return -k_sw * s / (np.abs(s) + omega)
 
 
-@jit
 def switching_force(s, kind, norm, k_sw, omega):
     """Switching force (N, 2) [N] for the surface vectors ``s`` (N, 2) [m/s].
 
@@ -74,7 +72,6 @@ def switching_force(s, kind, norm, k_sw, omega):
     return -k_sw * gain * s
 
 
-@jit
 def smc_force(vel, v_ref, dv_ref, integral, dt, surface, switching, norm, k_sw, omega, gamma,
               friction, mass):  # fmt: skip
     """Sliding-mode force ``u_eq + u_sw(S)`` of eqs. (14)-(21).
@@ -99,7 +96,6 @@ def smc_force(vel, v_ref, dv_ref, integral, dt, surface, switching, norm, k_sw, 
     return u, integral + e_s * dt
 
 
-@jit
 def kernel(state, vel, v_ref, dv_ref, dt, p):
     """One step on the (N, 2) integral state with the packed parameters ``p`` of
     :meth:`SlidingMode.pack`: ``(u, new_state)``."""

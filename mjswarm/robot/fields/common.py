@@ -13,7 +13,8 @@ discontinuity surface the derivative of the active branch is returned.
 
 Coincident points (``d = 0``: self pairs, robots on top of each other or of an obstacle) have no
 direction and contribute nothing, which guards every division. Everything here is a plain
-function over float arrays (vectorised over ``(N, K)`` pairs), compiled as it is by numba.
+function over float arrays (vectorised over ``(N, K)`` pairs): the readable NumPy reference. The
+compiled engine computes the same per pair (:mod:`mjswarm.robot.onboard`).
 """
 
 from __future__ import annotations
@@ -21,14 +22,12 @@ from __future__ import annotations
 import numpy as np
 
 from mjswarm.checks import ConfigError
-from mjswarm.robot.jit import jit
 
 # Below this distance [m] two points count as coincident: the term has no direction and is
 # dropped. Small enough never to matter physically, large enough that d^-5 cannot overflow.
 D_MIN = 1e-9
 
 
-@jit
 def radial_sum(r, r_dot, d, g, dg, active):
     """Sum ``g(d) r`` over the pair axis, and its time derivative.
 
@@ -49,7 +48,6 @@ def radial_sum(r, r_dot, d, g, dg, active):
     return v, dv
 
 
-@jit
 def sensed_distances(r, sensing_range):
     """Distances of (N, K, 2) displacements, safe for division, and which ones are sensed."""
     d = np.sqrt(np.sum(r * r, axis=2))
@@ -57,7 +55,6 @@ def sensed_distances(r, sensing_range):
     return np.where(sensed, d, 1.0), np.where(sensed, 1.0, 0.0)
 
 
-@jit
 def target_terms(pos, vel, target):
     """Displacements to the (always sensed) target and their safe distances."""
     r = (pos - target)[:, None, :]
@@ -66,7 +63,6 @@ def target_terms(pos, vel, target):
     return r, vel[:, None, :], np.where(at_target, 1.0, d), np.where(at_target, 0.0, 1.0)
 
 
-@jit
 def clip_speed(v_ref, dv_ref, v_max):
     """Clip each row of ``v_ref`` to norm ``v_max`` and differentiate the clipped vector.
 

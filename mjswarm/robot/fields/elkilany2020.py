@@ -35,7 +35,6 @@ NAME = "elkilany2020"
 CODE = 0  # in the compiled law (mjswarm.robot.law)
 
 
-@jit
 def inverse_cubic(d, d_lim):
     """``g = xi / d`` and ``g'`` for ``xi = (1/d^2)(1/d - 1/d_lim) - (d - d_lim)`` (eqs. 9, 11)."""
     g = d**-4 - d**-3 / d_lim - 1.0 + d_lim / d
@@ -44,6 +43,15 @@ def inverse_cubic(d, d_lim):
 
 
 @jit
+def _inverse_cubic_scalar(inv, d_lim):
+    """:func:`inverse_cubic` for one distance ``1 / inv``, with products instead of powers."""
+    inv2 = inv * inv
+    inv3 = inv2 * inv
+    inv4 = inv2 * inv2
+    g = inv4 - inv3 / d_lim - 1.0 + d_lim * inv
+    return g, -4.0 * inv4 * inv + 3.0 * inv4 / d_lim - d_lim * inv2
+
+
 def elkilany2020(
     pos, vel, target, obstacles, d_des, d_lim_target, d_lim_obstacle, sensing_range=math.inf
 ):
@@ -90,7 +98,6 @@ def elkilany2020(
     return v_ref + v, dv_ref + dv
 
 
-@jit
 def kernel(pos, vel, target, obstacles, p):
     """:func:`elkilany2020` with the packed parameters ``p`` of :func:`pack`."""
     return elkilany2020(pos, vel, target, obstacles, p[0], p[1], p[2], p[3])
@@ -104,24 +111,25 @@ def target_gain(d, p):
     """``(g, dg)`` of eq. 8 at distance ``d`` [m] > 0 from the target (``p`` as :func:`kernel`)."""
     if d < p[1]:
         return -1.0 / p[1], 0.0
-    return -1.0 / d, 1.0 / d**2
+    inv = 1.0 / d
+    return -inv, inv * inv
 
 
 @jit
 def obstacle_gain(d, p):
     """``(g, dg, active)`` of eqs. 9-10 for a sensed obstacle at distance ``d`` [m] > 0."""
     if d < p[2]:
-        g, dg = inverse_cubic(d, p[2])
+        g, dg = _inverse_cubic_scalar(1.0 / d, p[2])
         return g, dg, True
     return 0.0, 0.0, False
 
 
 @jit
-def neighbour_gain(d, p):
-    """``(g, dg)`` of eqs. 11-12 for a sensed neighbour at distance ``d`` [m] > 0."""
+def neighbour_gain(d, inv, p):
+    """``(g, dg)`` of eqs. 11-12 for a sensed neighbour at distance ``d = 1 / inv`` [m] > 0."""
     if d < p[0]:
-        return inverse_cubic(d, p[0])
-    return -1.0 / d, 1.0 / d**2
+        return _inverse_cubic_scalar(inv, p[0])
+    return -inv, inv * inv
 
 
 @dataclass(frozen=True)

@@ -44,14 +44,12 @@ CODE_GAZI_PASSINO = VARIANTS["gazi_passino"]
 CODE_PRINTED = VARIANTS["printed"]
 
 
-@jit
 def _attraction(pos, vel, target, beta):
     r, r_dot, d, active = target_terms(pos, vel, target)
     g = np.full(d.shape, -beta)
     return radial_sum(r, r_dot, d, g, 0.0 * g, active)
 
 
-@jit
 def merheb2018(
     pos, vel, target, obstacles, d_des, beta, alpha, b, c, c_obstacle, sensing_range=math.inf
 ):
@@ -94,7 +92,6 @@ def merheb2018(
     return v_ref + v, dv_ref + dv
 
 
-@jit
 def merheb2018_printed(
     pos, vel, target, obstacles, d_des, beta, alpha, b, c, c_obstacle, sensing_range=math.inf
 ):
@@ -124,7 +121,6 @@ def merheb2018_printed(
     return v_ref + v, dv_ref + dv
 
 
-@jit
 def kernel(code, pos, vel, target, obstacles, p):
     """The reading ``code`` of eqs. 2-7 with the packed parameters ``p`` of :meth:`pack`."""
     if code == CODE_PRINTED:

@@ -1,0 +1,290 @@
+"""Every robot's on-board loop as scalar loops over one float64 array, the world's memory: what
+MuJoCo's C callbacks run (:mod:`mjswarm.sim.engine` compiles them with numba ``@cfunc``).
+
+The NumPy kernels of the kind modules are the readable reference; this loop computes the same
+equations per robot and per pair with the kinds' scalar gains (``target_gain``, ``obstacle_gain``,
+``neighbour_gain``, ``scalar_force``), and the tests hold the two to agree within 1e-9 m on full
+runs. Scalar loops allocate nothing and compile in seconds.
+
+The world's memory (``MjData.userdata``, float64) holds everything the loop needs, so that the
+callbacks are reentrant (many worlds on threads): a header of :data:`HEADER` words (names below;
+integers stored exactly as floats), then the packed field and controller parameters, the
+obstacles (M, 2), the committed and the pending controller state (S, N, 2 each), the last
+reference velocity and force (N, 2 each) and scratch space for the field (N, 4).
+:func:`layout` computes the offsets, :func:`write` fills it.
+
+Per call at time ``t`` (MuJoCo also calls the callbacks from ``mj_forward``): when ``t`` differs
+from the time of the committed state, the pending state of the previous step is committed first;
+then ``v_ref = clip(field)``, ``u = drive(controller)`` from the committed state into the pending
+one. So the state advances exactly once per physics step and repeated calls are idempotent.
+Non-finite forces or references set bit :data:`STATUS_NONFINITE` of the status word, which the
+simulation checks after every chunk of steps (a C callback cannot raise).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+
+import numpy as np
+
+from mjswarm.robot.controllers import pid, smc
+from mjswarm.robot.jit import jit
+
+# The field modules (mjswarm.robot.fields re-exports functions of the same names).
+elkilany2020 = importlib.import_module("mjswarm.robot.fields.elkilany2020")
+merheb2018 = importlib.import_module("mjswarm.robot.fields.merheb2018")
+
+MAGIC_VALUE = 7170675.0  # "mjs": the header was written by write() and not reset by MuJoCo
+D_MIN = 1e-9  # [m] coincident points contribute nothing (as mjswarm.robot.fields.common)
+STATUS_NONFINITE = 1  # a force or reference velocity was not finite
+
+# header words
+MAGIC, STATUS, N, M, FIELD_CODE, CTRL_CODE, DT, STATE_TIME = range(8)
+SENSING, FRICTION, MASS, MAX_FORCE, MAX_SPEED, SPEED_LIMIT, TARGET_X, TARGET_Y = range(8, 16)
+S_ROWS, OFF_FIELD_P, OFF_CTRL_P, OFF_OBST, OFF_STATE, OFF_PENDING, OFF_VREF, OFF_U = range(16, 24)
+OFF_SCRATCH = 24
+USER = 25  # words 25..31 belong to the simulation (recording buffer, sample counter)
+HEADER = 32
+
+
+def layout(n_robots: int, n_obstacles: int, state_rows: int, n_field_p: int, n_ctrl_p: int):
+    """``(offsets, size)``: the offsets of the arrays after the header and the total size of the
+    world's memory in float64 words."""
+    offsets, at = {}, HEADER
+    for name, size in (
+        ("field_p", n_field_p),
+        ("ctrl_p", n_ctrl_p),
+        ("obstacles", 2 * n_obstacles),
+        ("state", 2 * state_rows * n_robots),
+        ("pending", 2 * state_rows * n_robots),
+        ("v_ref", 2 * n_robots),
+        ("u", 2 * n_robots),
+        ("scratch", 4 * n_robots),
+    ):
+        offsets[name] = at
+        at += size
+    return offsets, at
+
+
+def size(law, n_robots: int) -> int:
+    """The words of world memory the packed law ``law`` needs for ``n_robots`` robots."""
+    field_p, ctrl_p, _ = law.packed
+    state_rows = law.initial_state(n_robots).shape[0]
+    return layout(n_robots, len(law.obstacles), state_rows, len(field_p), len(ctrl_p))[1]
+
+
+def offsets_of(law, n_robots: int) -> dict[str, int]:
+    """The offsets of the arrays of :func:`layout` for ``law`` and ``n_robots`` robots."""
+    field_p, ctrl_p, _ = law.packed
+    state_rows = law.initial_state(n_robots).shape[0]
+    return layout(n_robots, len(law.obstacles), state_rows, len(field_p), len(ctrl_p))[0]
+
+
+def write(ud: np.ndarray, law, n_robots: int, dt: float) -> None:
+    """Fill the world's memory ``ud`` (from :func:`layout`) for the packed law ``law`` (a
+    :class:`mjswarm.robot.law.Law`) of ``n_robots`` robots and physics step ``dt`` [s]."""
+    field_p, ctrl_p, plant_p = law.packed
+    state = law.initial_state(n_robots)
+    offsets, size = layout(n_robots, len(law.obstacles), state.shape[0], len(field_p), len(ctrl_p))
+    if ud.shape != (size,):
+        raise ValueError(f"userdata must have {size} words for this law, got {ud.shape}")
+    ud[:] = 0.0
+    ud[N], ud[M], ud[DT], ud[STATE_TIME] = n_robots, len(law.obstacles), dt, -math.inf
+    ud[FIELD_CODE], ud[CTRL_CODE], ud[SENSING] = law.field_code, law.ctrl_code, law.sensing_range
+    ud[FRICTION : SPEED_LIMIT + 1] = plant_p
+    ud[TARGET_X : TARGET_Y + 1] = law.target
+    ud[S_ROWS] = state.shape[0]
+    for word, name in ((OFF_FIELD_P, "field_p"), (OFF_CTRL_P, "ctrl_p"), (OFF_OBST, "obstacles"),
+                       (OFF_STATE, "state"), (OFF_PENDING, "pending"), (OFF_VREF, "v_ref"),
+                       (OFF_U, "u"), (OFF_SCRATCH, "scratch")):  # fmt: skip
+        ud[word] = offsets[name]
+    o = offsets
+    ud[o["field_p"] : o["field_p"] + len(field_p)] = field_p
+    ud[o["ctrl_p"] : o["ctrl_p"] + len(ctrl_p)] = ctrl_p
+    ud[o["obstacles"] : o["state"]] = law.obstacles.ravel()
+    ud[o["state"] : o["pending"]] = state.ravel()
+    ud[o["pending"] : o["v_ref"]] = state.ravel()
+    ud[MAGIC] = MAGIC_VALUE
+
+
+# --- the field, per robot ---------------------------------------------------------------------
+
+
+@jit
+def _point_gain(kind, code, d, p):
+    """``(g, dg, active)`` of the field ``code`` for the target (``kind`` 0) or a sensed
+    obstacle (``kind`` 1) at ``d`` [m] > 0."""
+    if code == elkilany2020.CODE:
+        if kind == 0:
+            g, dg = elkilany2020.target_gain(d, p)
+            return g, dg, True
+        return elkilany2020.obstacle_gain(d, p)
+    if kind == 0:
+        g, dg = merheb2018.target_gain(d, p)
+        return g, dg, True
+    return merheb2018.obstacle_gain(code, d, p)
+
+
+@jit
+def _neighbour_gain(code, d, inv, p):
+    """``(g, dg)`` of the field ``code`` for a sensed neighbour at ``d = 1 / inv`` [m] > 0."""
+    if code == elkilany2020.CODE:
+        return elkilany2020.neighbour_gain(d, inv, p)
+    return merheb2018.neighbour_gain(code, d, p)
+
+
+@jit
+def field(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out):
+    """Every robot's reference velocity [m/s] and its derivative along the current velocities
+    [m/s^2] into ``out`` (N, 4) as ``(vx, vy, dvx, dvy)``: the radial sums of
+    ``mjswarm.robot.fields.common``, each neighbour pair evaluated once (its gain is symmetric)
+    and added to both robots, so every robot still sums its neighbours in index order."""
+    n = pos.shape[0]
+    for i in range(n):
+        px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
+        v0 = v1 = w0 = w1 = 0.0
+        for j in range(n_obstacles + 1):
+            if j == 0:
+                rx, ry = px - tx, py - ty
+            else:
+                rx, ry = px - obstacles[j - 1, 0], py - obstacles[j - 1, 1]
+            d = math.sqrt(rx * rx + ry * ry)
+            if d <= D_MIN or (j > 0 and d > sensing):
+                continue
+            g, dg, active = _point_gain(0 if j == 0 else 1, code, d, p)
+            if active:
+                radial = dg * (rx * vx + ry * vy) / d
+                v0 += g * rx
+                v1 += g * ry
+                w0 += g * vx + radial * rx
+                w1 += g * vy + radial * ry
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v0, v1, w0, w1
+    for i in range(n):
+        px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
+        v0, v1, w0, w1 = out[i, 0], out[i, 1], out[i, 2], out[i, 3]
+        for j in range(i + 1, n):
+            rx, ry = px - pos[j, 0], py - pos[j, 1]
+            d = math.sqrt(rx * rx + ry * ry)
+            if d <= D_MIN or d > sensing:
+                continue
+            inv = 1.0 / d
+            qx, qy = vx - vel[j, 0], vy - vel[j, 1]
+            g, dg = _neighbour_gain(code, d, inv, p)
+            radial = dg * (rx * qx + ry * qy) * inv
+            ax, ay = g * rx, g * ry
+            bx, by = g * qx + radial * rx, g * qy + radial * ry
+            v0 += ax
+            v1 += ay
+            w0 += bx
+            w1 += by
+            out[j, 0] -= ax
+            out[j, 1] -= ay
+            out[j, 2] -= bx
+            out[j, 3] -= by
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v0, v1, w0, w1
+
+
+@jit
+def clip_speed(vx, vy, dx, dy, v_max):
+    """A reference velocity clipped to ``v_max`` and its derivative (``fields.clip_speed``)."""
+    speed = math.sqrt(vx * vx + vy * vy)
+    if speed <= v_max:
+        return vx, vy, dx, dy
+    scale = v_max / speed
+    hx, hy = vx / speed, vy / speed
+    along = hx * dx + hy * dy
+    return scale * vx, scale * vy, scale * (dx - along * hx), scale * (dy - along * hy)
+
+
+# --- the drive -----------------------------------------------------------------------------------
+
+
+@jit
+def drive(ux, uy, vx, vy, friction, mass, dt, max_force, max_speed, speed_limit):
+    """The force the drive applies for a command ``(ux, uy)`` [N] (``plant.drive_force``)."""
+    norm = math.sqrt(ux * ux + uy * uy)
+    if norm > max_force:
+        scale = max_force / max(norm, 1e-300)
+        ux, uy = ux * scale, uy * scale
+    if not speed_limit:
+        return ux, uy
+    speed = math.sqrt(vx * vx + vy * vy)
+    ax = vx + (dt / mass) * (-friction * speed * vx)
+    ay = vy + (dt / mass) * (-friction * speed * vy)
+    bx, by = (dt / mass) * ux, (dt / mass) * uy
+    bb, ab, aa = bx * bx + by * by, ax * bx + ay * by, ax * ax + ay * ay
+    vmax2 = max_speed * max_speed
+    if aa > vmax2:
+        return 0.0 * ux, 0.0 * uy
+    if (ax + bx) ** 2 + (ay + by) ** 2 <= vmax2:
+        return ux, uy
+    lam = (-ab + math.sqrt(max(ab * ab - bb * (aa - vmax2), 0.0))) / max(bb, 1e-300)
+    lam = min(max(lam, 0.0), 1.0)
+    if lam < 1.0:
+        lam = lam * (1.0 - 1e-12)
+    return ux * lam, uy * lam
+
+
+# --- one step of the whole swarm -----------------------------------------------------------------
+
+
+@jit
+def step(ud, t, pos, vel, ctrl):
+    """One control call at time ``t`` [s]: commit the state if ``t`` is new, then compute every
+    robot's force into ``ctrl`` (2N,) and the world's memory. Returns whether ``t`` was new."""
+    n, s_rows = int(ud[N]), int(ud[S_ROWS])
+    size = 2 * s_rows * n
+    state = ud[int(ud[OFF_STATE]) : int(ud[OFF_STATE]) + size].reshape((s_rows, n, 2))
+    pending = ud[int(ud[OFF_PENDING]) : int(ud[OFF_PENDING]) + size].reshape((s_rows, n, 2))
+    new = t != ud[STATE_TIME]
+    if new:
+        state[:] = pending
+        ud[STATE_TIME] = t
+    m = int(ud[M])
+    obstacles = ud[int(ud[OFF_OBST]) : int(ud[OFF_OBST]) + 2 * m].reshape((m, 2))
+    fp = ud[int(ud[OFF_FIELD_P]) : int(ud[OFF_CTRL_P])]
+    cp = ud[int(ud[OFF_CTRL_P]) : int(ud[OFF_OBST])]
+    v_last = ud[int(ud[OFF_VREF]) : int(ud[OFF_VREF]) + 2 * n]
+    u_last = ud[int(ud[OFF_U]) : int(ud[OFF_U]) + 2 * n]
+    f_code, c_code, dt = int(ud[FIELD_CODE]), int(ud[CTRL_CODE]), ud[DT]
+    friction, mass, max_force, max_speed = ud[FRICTION], ud[MASS], ud[MAX_FORCE], ud[MAX_SPEED]
+    limit = ud[SPEED_LIMIT] > 0.0
+    refs = ud[int(ud[OFF_SCRATCH]) : int(ud[OFF_SCRATCH]) + 4 * n].reshape((n, 4))
+    field(f_code, pos, vel, ud[TARGET_X], ud[TARGET_Y], obstacles, m, ud[SENSING], fp, refs)
+    bad = False
+    for i in range(n):
+        rx, ry, dx, dy = clip_speed(refs[i, 0], refs[i, 1], refs[i, 2], refs[i, 3], max_speed)
+        vx, vy = vel[i, 0], vel[i, 1]
+        if c_code == pid.CODE:
+            ux, pending[0, i, 0], pending[1, i, 0], pending[2, i, 0] = pid.scalar_force(
+                rx - vx, state[0, i, 0], state[1, i, 0], state[2, i, 0], state[3, i, 0], dt, cp
+            )
+            uy, pending[0, i, 1], pending[1, i, 1], pending[2, i, 1] = pid.scalar_force(
+                ry - vy, state[0, i, 1], state[1, i, 1], state[2, i, 1], state[3, i, 1], dt, cp
+            )
+            pending[3, i, 0] = pending[3, i, 1] = 1.0
+        else:
+            ux, uy, pending[0, i, 0], pending[0, i, 1] = smc.scalar_force(
+                vx, vy, rx, ry, dx, dy, state[0, i, 0], state[0, i, 1], dt, cp
+            )
+        ux, uy = drive(ux, uy, vx, vy, friction, mass, dt, max_force, max_speed, limit)
+        bad = bad or not (math.isfinite(ux) and math.isfinite(uy) and math.isfinite(rx)
+                          and math.isfinite(ry))  # fmt: skip
+        ctrl[2 * i], ctrl[2 * i + 1] = ux, uy
+        u_last[2 * i], u_last[2 * i + 1] = ux, uy
+        v_last[2 * i], v_last[2 * i + 1] = rx, ry
+    if bad:
+        ud[STATUS] = float(int(ud[STATUS]) | STATUS_NONFINITE)
+    return new
+
+
+@jit
+def friction(ud, vel, qfrc):
+    """Add the plant's friction ``-c |v| v`` [N] of every robot to ``qfrc`` (2N,)."""
+    c = ud[FRICTION]
+    for i in range(int(ud[N])):
+        vx, vy = vel[i, 0], vel[i, 1]
+        speed = math.sqrt(vx * vx + vy * vy)
+        qfrc[2 * i] += -c * speed * vx
+        qfrc[2 * i + 1] += -c * speed * vy

@@ -1,0 +1,123 @@
+"""The C callbacks themselves, compiled when this module is first imported (by
+:func:`mjswarm.sim.engine.callbacks`, which points numba's cache at the right folder first).
+
+The byte offsets of ``mjData``'s fields are module constants, baked into the compiled code (their
+values are part of the cache folder's digest).
+"""
+
+from __future__ import annotations
+
+import numba
+from numba import carray, types
+from numba.core.extending import intrinsic
+
+from mjswarm.robot import onboard
+from mjswarm.sim import engine
+
+_O = engine.offsets()
+QPOS, QVEL, CTRL, QFRC, USERDATA = (_O[k] for k in ("qpos", "qvel", "ctrl", "qfrc_passive",
+                                                    "userdata"))  # fmt: skip
+TIME, NCON, CONTACT = _O["time"], _O["ncon"], _O["contact"]
+STRIDE, GEOM1, GEOM2 = _O["contact_stride"], _O["contact_geom1"], _O["contact_geom2"]
+CONTACTS = engine.CONTACTS
+BUF_ADDR, BUF_ROWS, EVERY, SAMPLE, SIZE = (engine.BUF_ADDR, engine.BUF_ROWS, engine.EVERY,
+                                           engine.SAMPLE, engine.SIZE)  # fmt: skip
+STATUS_OVERFLOW = 2  # a sample did not fit the buffer (never, when the simulation sizes chunks)
+
+
+def _pointer(to):
+    @intrinsic
+    def cast(typingctx, address):
+        sig = types.CPointer(to)(types.intp)
+
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(to)))
+
+        return sig, codegen
+
+    return cast
+
+
+_f64 = _pointer(types.float64)
+_i64 = _pointer(types.int64)
+_i32 = _pointer(types.int32)
+
+
+@numba.njit(cache=True)
+def _address(d, offset):
+    return carray(_i64(d + offset), 1)[0]
+
+
+@numba.njit(cache=True)
+def _userdata(d):
+    """The world's memory, or an empty array when it is not ours (never written, or reset by
+    MuJoCo after a bad state)."""
+    base = _address(d, USERDATA)
+    head = carray(_f64(base), onboard.HEADER)
+    if head[onboard.MAGIC] != onboard.MAGIC_VALUE:
+        return head[:0]
+    return carray(_f64(base), int(head[SIZE]))
+
+
+@numba.njit(cache=True)
+def _record(ud, d, t, pos, vel, n):
+    k = int(ud[SAMPLE])
+    ud[SAMPLE] = k + 1
+    if k % int(ud[EVERY]) != 0:
+        return
+    width = 1 + 8 * n + 1 + 2 * CONTACTS
+    rows = int(ud[BUF_ROWS])
+    buf = carray(_f64(int(ud[BUF_ADDR])), 1 + rows * width)
+    row = int(buf[0])
+    if row >= rows:
+        ud[onboard.STATUS] = float(int(ud[onboard.STATUS]) | STATUS_OVERFLOW)
+        return
+    at = 1 + row * width
+    buf[at] = t
+    at += 1
+    v_last = int(ud[onboard.OFF_VREF])
+    u_last = int(ud[onboard.OFF_U])
+    for i in range(n):
+        for a in range(2):
+            buf[at + 2 * i + a] = pos[i, a]
+            buf[at + 2 * n + 2 * i + a] = vel[i, a]
+            buf[at + 4 * n + 2 * i + a] = ud[v_last + 2 * i + a]
+            buf[at + 6 * n + 2 * i + a] = ud[u_last + 2 * i + a]
+    at += 8 * n
+    ncon = carray(_i32(d + NCON), 1)[0]
+    buf[at] = ncon
+    contacts = _address(d, CONTACT)
+    for c in range(min(ncon, CONTACTS)):
+        buf[at + 1 + 2 * c] = carray(_i32(contacts + c * STRIDE + GEOM1), 1)[0]
+        buf[at + 2 + 2 * c] = carray(_i32(contacts + c * STRIDE + GEOM2), 1)[0]
+    buf[0] = row + 1
+
+
+@numba.cfunc(types.void(types.intp, types.intp), cache=True, error_model="numpy")
+def control(m, d):
+    ud = _userdata(d)
+    if ud.size == 0:
+        return
+    n = int(ud[onboard.N])
+    pos = carray(_f64(_address(d, QPOS)), (n, 2))
+    vel = carray(_f64(_address(d, QVEL)), (n, 2))
+    ctrl = carray(_f64(_address(d, CTRL)), 2 * n)
+    t = carray(_f64(d + TIME), 1)[0]
+    if onboard.step(ud, t, pos, vel, ctrl):
+        _record(ud, d, t, pos, vel, n)
+
+
+@numba.cfunc(types.void(types.intp, types.intp), cache=True, error_model="numpy")
+def passive(m, d):
+    ud = _userdata(d)
+    if ud.size == 0:
+        return
+    n = int(ud[onboard.N])
+    vel = carray(_f64(_address(d, QVEL)), (n, 2))
+    onboard.friction(ud, vel, carray(_f64(_address(d, QFRC)), 2 * n))
+
+
+def build(offsets, contacts):
+    """The compiled ``(control, passive)`` (the arguments are checked against the constants)."""
+    assert offsets == _O and contacts == CONTACTS
+    return control, passive

@@ -1,0 +1,110 @@
+"""The samples a world records during a chunk of steps, row by row, and what the simulation makes
+of them after the chunk: trajectory samples, contact onsets, divergence.
+
+A row is ``t, pos (2N), vel (2N), v_ref (2N), u (2N), ncon, (geom1, geom2) x CONTACTS`` (floats);
+a buffer is ``[count, rows...]``. The compiled callbacks (:mod:`mjswarm.sim.engine`) and the
+Python reference callbacks (:class:`mjswarm.sim.simulation.PythonWorld`) write the same rows.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+CONTACTS = 8  # contact pairs kept per recorded sample (onsets are logged from them)
+DIVERGENCE_LIMIT = 1e6  # [m], [m/s]: a robot farther or faster than this has diverged
+BAD_STATE = (  # MuJoCo warnings after which it silently resets the state or zeroes controls
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+    int(mujoco.mjtWarning.mjWARN_BADCTRL),
+)
+
+
+def row_width(n_robots: int) -> int:
+    """Floats per recorded sample."""
+    return 1 + 8 * n_robots + 1 + 2 * CONTACTS
+
+
+def new_buffer(rows: int, n_robots: int) -> np.ndarray:
+    """An empty buffer for ``rows`` samples."""
+    return np.zeros(1 + rows * row_width(n_robots))
+
+
+def write_row(buf: np.ndarray, n: int, t, pos, vel, v_ref, u, ncon: int, geoms) -> bool:
+    """Append one sample to ``buf`` (the Python callbacks' twin of the compiled recorder);
+    ``geoms`` is a sequence of (geom1, geom2). False when the buffer is full."""
+    width = row_width(n)
+    row = int(buf[0])
+    if 1 + (row + 1) * width > buf.size:
+        return False
+    r = buf[1 + row * width : 1 + (row + 1) * width]
+    r[0] = t
+    r[1 : 1 + 2 * n] = pos.ravel()
+    r[1 + 2 * n : 1 + 4 * n] = vel.ravel()
+    r[1 + 4 * n : 1 + 6 * n] = v_ref.ravel()
+    r[1 + 6 * n : 1 + 8 * n] = u.ravel()
+    r[1 + 8 * n] = ncon
+    for c, (g1, g2) in enumerate(geoms[:CONTACTS]):
+        r[2 + 8 * n + 2 * c], r[3 + 8 * n + 2 * c] = g1, g2
+    buf[0] = row + 1
+    return True
+
+
+def read_rows(buf: np.ndarray, n: int) -> dict[str, np.ndarray]:
+    """The rows recorded in ``buf`` as arrays: ``t`` (R,), ``pos, vel, v_ref, u`` (R, N, 2),
+    ``ncon`` (R,) and ``geoms`` (R, CONTACTS, 2) (ints)."""
+    count = int(buf[0])
+    rows = buf[1 : 1 + count * row_width(n)].reshape(count, row_width(n))
+    out = {"t": rows[:, 0]}
+    for k, name in enumerate(("pos", "vel", "v_ref", "u")):
+        out[name] = rows[:, 1 + 2 * n * k : 1 + 2 * n * (k + 1)].reshape(count, n, 2)
+    out["ncon"] = rows[:, 1 + 8 * n].astype(int)
+    out["geoms"] = rows[:, 2 + 8 * n :].reshape(count, CONTACTS, 2).astype(int)
+    return out
+
+
+def first_diverged(rows: dict[str, np.ndarray]) -> int | None:
+    """The first row with a non-finite state, force or reference, or a position or speed beyond
+    :data:`DIVERGENCE_LIMIT` (``max |x| <= limit`` is false for NaN and inf)."""
+    size = np.maximum(np.abs(rows["pos"]).max(axis=(1, 2)), np.abs(rows["vel"]).max(axis=(1, 2)))
+    ok = size <= DIVERGENCE_LIMIT
+    ok &= np.isfinite(rows["u"]).all(axis=(1, 2)) & np.isfinite(rows["v_ref"]).all(axis=(1, 2))
+    bad = np.flatnonzero(~ok)
+    return int(bad[0]) if bad.size else None
+
+
+def divergence_message(t: float, pos: np.ndarray, vel: np.ndarray, u: np.ndarray, why: str) -> str:
+    """One line: when, which robot, where and how fast (the worst robot of a sample)."""
+    size = np.maximum(np.abs(pos).max(axis=1), np.abs(vel).max(axis=1) / 1e3)
+    bad = ~np.isfinite(pos).all(axis=1) | ~np.isfinite(vel).all(axis=1) | (size > 1e3)
+    bad |= ~np.isfinite(u).all(axis=1)
+    i = int(np.argmax(bad)) if bad.any() else int(np.argmax(np.abs(vel).max(axis=1)))
+    return (
+        f"run diverged at t = {t:.3f} s: robot {i} is at {pos[i].tolist()} m moving at "
+        f"{vel[i].tolist()} m/s{why}"
+    )
+
+
+def warned(d: mujoco.MjData, before: np.ndarray) -> list[str]:
+    """The bad-state warnings MuJoCo raised since the counts ``before``."""
+    now = d.warning.number[list(BAD_STATE)]
+    return [mujoco.mjtWarning(w).name for w, a, b in zip(BAD_STATE, before, now, strict=True)
+            if b > a]  # fmt: skip
+
+
+def contact_onsets(m, rows, dt: float, touching: set, events: list, *, after_step: bool) -> set:
+    """Record the onset of every contact pair (robot-robot or robot-obstacle) in ``events`` as
+    ``(time, geom1 name, geom2 name)``; the time is when the step that found it ends
+    (``t + dt``; ``t`` for the final sample of ``mj_forward``). Returns the pairs touching now."""
+    for t, ncon, geoms in zip(rows["t"], rows["ncon"], rows["geoms"], strict=True):
+        if ncon == 0:
+            touching = set()
+            continue
+        pairs = [(int(min(a, b)), int(max(a, b))) for a, b in geoms[: min(ncon, CONTACTS)]]
+        when = float(t + dt) if after_step else float(t)
+        for pair in dict.fromkeys(pairs):  # MuJoCo's order, each pair once
+            if pair not in touching:
+                events.append((when, m.geom(pair[0]).name, m.geom(pair[1]).name))
+        touching = set(pairs)
+    return touching

@@ -1,0 +1,312 @@
+"""The compiled engine against the NumPy reference: the same trajectories (within 1e-9 m) and
+phases for every registered field x controller, the scalar loop against the NumPy law on random
+states, reentrant worlds on threads, and failures that cannot pass silently."""
+
+import math
+import re
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjswarm.robot import kinds, onboard
+from mjswarm.robot import law as robot_law
+from mjswarm.scenarios import load_scenario
+from mjswarm.scenarios.config import ConfigError
+from mjswarm.sim import engine
+from mjswarm.sim.model import build_model
+from mjswarm.sim.simulation import ComposedLaw, Simulation, SimulationError, installed_callbacks
+from mjswarm.studies.run import (
+    check_backend,
+    default_backend,
+    make_law,
+    make_reference,
+    make_simulation,
+    run_many,
+    run_scenario,
+)
+
+pytestmark = pytest.mark.skipif(not engine.available(), reason="numba is not installed")
+
+FIELDS = {
+    "elkilany2020": ["field.kind=elkilany2020"],
+    "merheb2018": ["field.kind=merheb2018"],
+    "merheb2018_printed": ["field.kind=merheb2018", "field.variant=printed"],
+}
+RANDOM = [  # two random starts (seeded) with a finite sensing range
+    ["robots.initial=[[-3.1, 8.4], [2.2, -9.7], [-11.5, -0.6], [6.0, 3.3]]",
+     "field.sensing_range=12.0", "duration=30.0"],
+    ["robots.initial=[[10.5, 12.0], [-14.2, -6.1], [0.3, 14.9]]",
+     'obstacles=[{position = [17.976, -3.877]}, {position = [8.0, 6.0]}]', "duration=30.0"],
+]  # fmt: skip
+
+
+def scenario(field="elkilany2020", controller="pid", *extra):
+    return load_scenario("paper", [*FIELDS[field], f"controller.kind={controller}", *extra])
+
+
+def short(backend, *extra):
+    return make_simulation(scenario("elkilany2020", "pid", "duration=0.1", *extra), backend=backend)
+
+
+def short_numba():
+    return short("numba")
+
+
+def test_every_registered_kind_is_covered():
+    assert set(kinds.names("field")) == {k.split("_printed")[0] for k in FIELDS}
+    assert set(kinds.names("controller")) == {"pid", "smc"}
+
+
+@pytest.mark.parametrize("scene", [[], *RANDOM], ids=["paper", "random1", "random2"])
+@pytest.mark.parametrize("controller", ["pid", "smc"])
+@pytest.mark.parametrize("field", list(FIELDS))
+def test_compiled_run_equals_numpy(field, controller, scene):
+    s = scenario(field, controller, *scene)
+    a, b = run_scenario(s, backend="numpy"), run_scenario(s, backend="numba")
+    ta, tb = a.trajectory, b.trajectory
+    np.testing.assert_array_equal(ta.t, tb.t)
+    assert np.abs(ta.pos - tb.pos).max() <= 1e-9  # [m]
+    assert np.abs(ta.vel - tb.vel).max() <= 1e-9  # [m/s]
+    np.testing.assert_allclose(tb.v_ref, ta.v_ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(tb.u, ta.u, rtol=0, atol=1e-8)  # [N], gains up to 8 N s/m
+    assert a.phases.to_dict() == b.phases.to_dict() or _same_phases(a.phases, b.phases)
+    assert ta.collisions == tb.collisions
+
+
+def _same_phases(pa, pb):
+    """Phase times identical; final distances (floats from 1e-9-close states) within 1e-9."""
+    da, db = pa.to_dict(), pb.to_dict()
+    for key, va in da.items():
+        vb = db[key]
+        if isinstance(va, float) or (isinstance(va, list) and va and isinstance(va[0], float)):
+            np.testing.assert_allclose(vb, va, rtol=0, atol=1e-9)
+        else:
+            assert va == vb, key
+    return True
+
+
+OPTIONS = {
+    "pid": [[], ["controller.derivative=filtered"], ["controller.derivative_start=kick"]],
+    "smc": [[], ["controller.surface=2"], ["controller.switching=sign",
+            "controller.switching_norm=per_axis"], ["controller.switching=tanh"]],
+}  # fmt: skip
+SCENE = [[], ["field.sensing_range=6.0", "plant.speed_limit=false"], ["obstacles=[]"]]
+
+
+def random_state(n, rng, state):
+    pos = rng.uniform(-20.0, 40.0, size=(n, 2))
+    pos[1] = pos[0] + 1e-3  # almost on top of each other
+    pos[2] = (17.976, -3.877 + 2.0)  # inside the obstacle's region
+    pos[3] = (33.776, 0.0)  # on the target
+    vel = rng.normal(size=(n, 2))
+    vel[4], vel[5] = (24.99, 0.3), (0.0, -24.999)  # at the speed limit
+    state = rng.normal(size=state.shape)
+    if state.shape[0] == 4:  # PID: the has-previous-error flag is 0 or 1
+        state[3] = rng.integers(0, 2, size=state[3].shape)
+    return pos, vel, state
+
+
+@pytest.mark.parametrize("controller", ["pid", "smc"])
+@pytest.mark.parametrize("field", list(FIELDS))
+def test_scalar_loop_matches_the_numpy_law_for_every_option(field, controller):
+    """onboard.step (plain Python here) against the NumPy reference law on random states:
+    every branch of the fields, controllers and drive limits."""
+    rng = np.random.default_rng(0)
+    for options in OPTIONS[controller]:
+        for scene in SCENE:
+            s = scenario(field, controller, *options, *scene)
+            reference = make_law(s, "numpy")
+            assert isinstance(reference, ComposedLaw)
+            packed = robot_law.Law.of(s)
+            n = 12
+            for _ in range(3):
+                state = packed.initial_state(n)
+                pos, vel, state = random_state(n, rng, state)
+                u, new, v_ref = reference.control(state.reshape(
+                    reference.initial_state(n).shape), 0.0, pos, vel, 1e-3)  # fmt: skip
+                ud = np.zeros(engine.userdata_size(packed, n))
+                onboard.write(ud, packed, n, 1e-3)
+                o = onboard.offsets_of(packed, n)
+                ud[o["pending"] : o["pending"] + state.size] = state.ravel()
+                ctrl = np.zeros(2 * n)
+                assert onboard.step(ud, 0.0, pos, vel, ctrl)
+                np.testing.assert_allclose(ctrl.reshape(n, 2), u, rtol=1e-11, atol=1e-11)
+                got = ud[o["v_ref"] : o["v_ref"] + 2 * n].reshape(n, 2)
+                np.testing.assert_allclose(got, v_ref, rtol=1e-11, atol=1e-11)
+                got = ud[o["pending"] : o["pending"] + state.size].reshape(state.shape)
+                np.testing.assert_allclose(got.reshape(new.shape), new, rtol=1e-11, atol=1e-11)
+                assert np.linalg.norm(u, axis=1).max() <= s.plant.max_force * (1 + 1e-12)
+
+
+def test_state_advances_once_per_step_and_repeated_calls_are_idempotent():
+    s = scenario("elkilany2020", "pid", "duration=0.1")
+    a, b = make_simulation(s, backend="numpy"), make_simulation(s, backend="numba")
+    a.run()
+    b.run()
+    o = onboard.offsets_of(robot_law.Law.of(s), 3)
+    ud = b.data.userdata
+    compiled_state = ud[o["state"] : o["state"] + 24].reshape(4, 3, 2)
+    np.testing.assert_allclose(compiled_state, a.world.state, rtol=1e-12, atol=1e-15)
+    state, ctrl = ud.copy(), b.data.ctrl.copy()
+    with installed_callbacks(*b.world.callbacks()):
+        mujoco.mj_forward(b.model, b.data)
+        mujoco.mj_forward(b.model, b.data)
+    np.testing.assert_array_equal(ud[: o["u"]], state[: o["u"]])  # no commit at the same time
+    np.testing.assert_array_equal(b.data.ctrl, ctrl)
+    assert b.data.time == pytest.approx(0.1)
+
+
+def test_two_worlds_on_two_threads_equal_each_world_alone():
+    scenarios = [scenario("elkilany2020", "pid", "duration=20.0"),
+                 scenario("merheb2018", "smc", "duration=20.0")]  # fmt: skip
+    alone = [run_scenario(s, backend="numba").trajectory for s in scenarios]
+    together = run_many(scenarios, threads=2)
+    for a, b in zip(alone, together, strict=True):
+        for name in ("t", "pos", "vel", "v_ref", "u"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b.trajectory, name))
+
+
+DIVERGING = ["plant.max_force=1e12", "plant.speed_limit=false", "controller.kp=1e4",
+             "controller.ki=0", "controller.kd=0", "timestep=0.01", "duration=10.0"]  # fmt: skip
+
+
+def test_a_diverging_world_fails_alone_and_the_others_finish():
+    bad = load_scenario("paper", DIVERGING)
+    errors = {}
+    for backend in ("numpy", "numba"):
+        with pytest.raises(SimulationError) as err:
+            run_scenario(bad, backend=backend)
+        errors[backend] = err.value
+    head = re.compile(r"run diverged at t = \d+\.\d+ s: robot \d")
+    heads = {b: head.match(str(e)).group(0) for b, e in errors.items()}
+    assert heads["numpy"] == heads["numba"]
+    assert len(errors["numpy"].partial) == len(errors["numba"].partial) > 1
+    good = scenario("elkilany2020", "smc", "duration=5.0")
+    results = run_many([bad, good], threads=2)
+    assert isinstance(results[0], SimulationError) and str(results[0]) == str(errors["numba"])
+    assert results[1].trajectory.t[-1] == pytest.approx(5.0)
+
+
+def test_a_non_finite_force_in_the_c_callback_is_reported():
+    """A C callback cannot raise: the law sets a status word, checked after every chunk."""
+    s = scenario("elkilany2020", "pid", "duration=1.0")
+    sim = make_simulation(s, backend="numba")
+    o = onboard.offsets_of(robot_law.Law.of(s), 3)
+    sim.data.userdata[o["ctrl_p"]] = math.nan  # kp = NaN, bypassing validation
+    with pytest.raises(SimulationError, match="non-finite force or reference") as err:
+        sim.run()
+    assert len(err.value.partial) <= 1  # the very first sample already had the NaN force
+
+
+def test_mjdata_fields_are_checked_on_every_world():
+    s = scenario("elkilany2020", "pid", "duration=0.1")
+    d = mujoco.MjData(build_model(s))
+    engine.check_offsets(d)
+    offsets = dict(engine.offsets())
+    engine.offsets.cache_clear()
+    try:
+        engine.offsets()["qvel"] = offsets["qpos"]  # pretend a wrong location
+        with pytest.raises(RuntimeError, match="not where they were located: qvel"):
+            engine.check_offsets(d)
+    finally:
+        engine.offsets.cache_clear()
+    assert engine.offsets() == offsets
+
+
+def test_record_every_keeps_every_kth_sample_and_the_last():
+    s = scenario("elkilany2020", "pid", "duration=1.003")
+    full = run_scenario(s, backend="numba").trajectory
+    sim = make_simulation(s, backend="numba", record_every=10)
+    sparse = sim.run()
+    np.testing.assert_array_equal(sparse.t, np.append(full.t[::10], full.t[-1]))
+    np.testing.assert_array_equal(sparse.pos, full.pos[np.append(np.arange(0, 1004, 10), 1003)])
+
+
+class Failing:
+    def update(self, t, pos):
+        if t > 0.05:
+            raise KeyError("observer failed")
+
+
+def test_callbacks_restored_after_a_run_and_after_a_raise():
+    def control(m, d):
+        pass
+
+    def passive(m, d):
+        pass
+
+    mujoco.set_mjcb_control(control)
+    mujoco.set_mjcb_passive(passive)
+    try:
+        short_numba().run()
+        assert mujoco.get_mjcb_control() is control
+        assert mujoco.get_mjcb_passive() is passive
+        sim = make_simulation(
+            scenario("merheb2018", "smc", "duration=0.1"), backend="numba", observers=[Failing()]
+        )
+        with pytest.raises(KeyError, match="observer failed"):
+            sim.run()
+        assert mujoco.get_mjcb_control() is control
+        assert mujoco.get_mjcb_passive() is passive
+    finally:
+        mujoco.set_mjcb_control(None)
+        mujoco.set_mjcb_passive(None)
+
+
+def test_bad_backend_and_bad_combinations(monkeypatch):
+    s = scenario()
+    with pytest.raises(ConfigError, match="backend must be one of 'numba', 'numpy', got 'cuda'"):
+        run_scenario(s, backend="cuda")
+    with pytest.raises(TypeError, match="either a reference and a controller, or a law"):
+        Simulation(
+            short("numpy").model,
+            plant=s.plant,
+            reference=make_reference(s),
+            law=make_law(s),
+            duration=0.1,
+        )
+    with pytest.raises(TypeError, match="needs a reference and a controller, or a law"):
+        Simulation(short("numpy").model, plant=s.plant, reference=make_reference(s), duration=0.1)
+    # a bad duration is the same error whatever runs the loop
+    model = short("numpy").model
+    messages = set()
+    for loop in (
+        {"reference": make_reference(s), "controller": s.controller},
+        {"law": make_law(s)},
+    ):
+        with pytest.raises(ValueError, match="not a whole number of timesteps") as err:
+            Simulation(model, plant=s.plant, duration=0.1005, **loop)
+        messages.add(str(err.value))
+    assert len(messages) == 1
+    # without numba: the default falls back to NumPy, an explicit request is an error
+    assert default_backend() == "numba"
+    monkeypatch.setattr(engine, "available", lambda: False)
+    assert default_backend() == "numpy" and check_backend(None) == "numpy"
+    with pytest.raises(ConfigError, match="backend 'numba' needs the numba package"):
+        check_backend("numba")
+
+
+def test_cache_folder_is_named_after_every_hot_path_source(tmp_path, monkeypatch):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    digest = engine.source_digest()
+    assert engine.cache_dir() == tmp_path / f"numba-{digest}"
+    old = tmp_path / "numba-0123456789abcdef"
+    old.mkdir()
+    (old / "onboard.step-50.py311.nbi").write_bytes(b"")
+    other = tmp_path / "unrelated"
+    other.mkdir()
+    engine.prune(engine.cache_dir())
+    assert not old.exists() and other.exists()
+    # any edit of a robot/ file changes the digest
+    import mjswarm.robot.fields.common as common
+
+    path_type = type(Path(common.__file__))
+    real = path_type.read_bytes
+    monkeypatch.setattr(
+        path_type, "read_bytes", lambda p: real(p) + (b"# edit" if p.name == "common.py" else b"")
+    )
+    assert engine.source_digest() != digest
+    monkeypatch.undo()
+    assert engine.source_digest() == digest
