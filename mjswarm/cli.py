@@ -156,6 +156,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                         chunk_observers=[logger] if logger else [],
                         progress=progress,
                         backend=args.backend,
+                        record_every=args.record_every,
                     )
             except SimulationError as e:
                 if logger is not None:
@@ -346,6 +347,17 @@ def _sweep_report(args: argparse.Namespace, sweep, db_path) -> int:
     return 0
 
 
+def _positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1 (argparse turns the ValueError into a usage error)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
 def _add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "scenario", nargs="?", default="paper", help="bundled name or .toml file (default paper)"
@@ -393,7 +405,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--backend",
         choices=["numba", "numpy"],
-        help="hot path: numba-compiled (default when numba imports) or plain NumPy",
+        help="the on-board loop: compiled C callbacks (default when numba imports) or the "
+        "NumPy reference in Python callbacks",
+    )
+    p.add_argument(
+        "--record-every",
+        type=_positive_int,
+        default=1,
+        metavar="K",
+        help="keep one sample in K physics steps (long or large runs; default 1: every step)",
     )
     p.set_defaults(func=_cmd_run)
 

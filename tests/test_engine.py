@@ -205,13 +205,13 @@ def test_mjdata_fields_are_checked_on_every_world():
     d = mujoco.MjData(build_model(s))
     engine.check_offsets(d)
     offsets = dict(engine.offsets())
-    engine.offsets.cache_clear()
+    engine._offsets.cache_clear()
     try:
         engine.offsets()["qvel"] = offsets["qpos"]  # pretend a wrong location
         with pytest.raises(RuntimeError, match="not where they were located: qvel"):
             engine.check_offsets(d)
     finally:
-        engine.offsets.cache_clear()
+        engine._offsets.cache_clear()
     assert engine.offsets() == offsets
 
 
@@ -310,3 +310,29 @@ def test_cache_folder_is_named_after_every_hot_path_source(tmp_path, monkeypatch
     assert engine.source_digest() != digest
     monkeypatch.undo()
     assert engine.source_digest() == digest
+
+
+def test_shared_callbacks_admit_compiled_worlds_and_python_ones_wait():
+    import threading
+    import time
+
+    from mjswarm.sim.callbacks import installed_callbacks as install
+
+    control, passive = engine.pointers()
+    order = []
+
+    def python_world():
+        with install(lambda m, d: None, None):  # waits until the shared worlds are done
+            order.append("python")
+
+    with install(control, passive, shared=True):
+        with install(control, passive, shared=True):  # a second world
+            assert mujoco.get_mjcb_control() is not None
+        waiter = threading.Thread(target=python_world)
+        waiter.start()
+        time.sleep(0.2)
+        assert order == [] and mujoco.get_mjcb_control() is not None  # still the first's
+        order.append("shared done")
+    waiter.join(timeout=10)
+    assert order == ["shared done", "python"]
+    assert mujoco.get_mjcb_control() is None and mujoco.get_mjcb_passive() is None

@@ -391,14 +391,23 @@ def test_local_and_dask_give_the_same_rows(db_a, cluster, tmp_path):
     assert integrity(tmp_path / "dask.sqlite") == "ok"
 
 
-def test_dask_workers_with_threads_are_refused(tmp_path):
+def test_a_dask_worker_runs_several_worlds_on_its_threads(db_a, tmp_path):
+    """One worker with two threads runs the compiled worlds side by side (shared reentrant
+    callbacks): the same rows as the local sweep."""
     from distributed import LocalCluster
 
-    sweep = sw.load_sweep(write(tmp_path, SWEEP_B))
+    sweep, db = db_a
     with LocalCluster(n_workers=1, threads_per_worker=2, **CLUSTER) as c:
-        with pytest.raises(ValueError, match="Dask workers must run one thread each .* runs 2"):
-            sw.run_sweep(sweep, scheduler=c.scheduler_address, progress=False)
-    assert sw.read_rows(sw.default_db_path(sweep)) == []
+        stats = sw.run_sweep(sweep, tmp_path / "t.sqlite", scheduler=c.scheduler_address,
+                             progress=False)  # fmt: skip
+    assert [r["error"] for r in sw.read_rows(tmp_path / "t.sqlite")] == [None] * 6
+    assert (stats.done, stats.failed) == (6, 0)
+    local, dask = rows_by_id(db), rows_by_id(tmp_path / "t.sqlite")
+    assert local.keys() == dask.keys()
+    for run_id, row in local.items():
+        a, b = json.loads(row["summary"]), json.loads(dask[run_id]["summary"])
+        a.pop("wall_time"), b.pop("wall_time")
+        assert a == b
 
 
 def test_failed_runs_are_recorded_and_resume_skips_them(tmp_path, capsys):

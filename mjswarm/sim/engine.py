@@ -99,8 +99,17 @@ def _offset_of(datas, dtype, value_of) -> int:
     return int(max(common))
 
 
-@functools.cache
 def offsets() -> dict[str, int]:
+    """Byte offsets of the fields the callbacks read (see :func:`_offsets`), located once."""
+    with _offsets_lock:
+        return _offsets()
+
+
+_offsets_lock = threading.Lock()
+
+
+@functools.cache
+def _offsets() -> dict[str, int]:
     """Byte offsets of the fields the callbacks read, located on probe models of 2, 3 and 4
     touching spheres (different ``ncon`` and array addresses)."""
     datas = [_probe(k)[1] for k in (2, 3, 4)]
@@ -178,10 +187,18 @@ def prune(current: Path) -> None:
         pass  # a read-only cache: nothing to prune
 
 
-@functools.cache
+_compile_lock = threading.Lock()
+
+
 def callbacks():
     """``(control, passive)``: the compiled C callbacks (numba ``CFunc``; install ``.ctypes``),
-    compiled now or loaded from the disk cache."""
+    compiled now or loaded from the disk cache (once per process, whatever the threads)."""
+    with _compile_lock:
+        return _callbacks()
+
+
+@functools.cache
+def _callbacks():
     import numba
 
     directory = cache_dir()

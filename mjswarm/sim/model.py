@@ -20,7 +20,7 @@ from mjswarm import palette
 from mjswarm.robot import law as robot_law
 from mjswarm.robot import onboard
 from mjswarm.scenarios.config import Scenario
-from mjswarm.sim.callbacks import installed_callbacks
+from mjswarm.sim.callbacks import lifted_for_compile
 
 KEYFRAME = "initial"
 
@@ -92,7 +92,7 @@ def build_model(scenario: Scenario) -> mujoco.MjModel:
 
 def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
     """``spec.compile()`` with MuJoCo's global callbacks lifted for its duration."""
-    with installed_callbacks(None, None):
+    with lifted_for_compile():
         return spec.compile()
 
 

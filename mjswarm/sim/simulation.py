@@ -254,7 +254,7 @@ class Simulation:
         self._warnings = self.data.warning.number[list(samples.BAD_STATE)].copy()
         if not install_callbacks:
             return self._steps(traj)
-        with installed_callbacks(*self.world.callbacks()):
+        with installed_callbacks(*self.world.callbacks(), shared=self.compiled):
             return self._steps(traj)
 
     def _steps(self, traj: Trajectory) -> Trajectory:

@@ -28,7 +28,6 @@ from mjswarm.robot import law
 from mjswarm.robot.fields import clip_speed
 from mjswarm.scenarios.config import ConfigError, Scenario
 from mjswarm.sim import engine
-from mjswarm.sim.callbacks import installed_callbacks
 from mjswarm.sim.model import build_model
 from mjswarm.sim.simulation import (
     ChunkObserver,
@@ -280,7 +279,7 @@ def run_many(
     def one(k: int) -> RunResult | SimulationError:
         start = time.perf_counter()
         try:
-            traj = sims[k].run(install_callbacks=threads == 1)
+            traj = sims[k].run()
         except SimulationError as e:
             return e
         wall = time.perf_counter() - start
@@ -290,7 +289,7 @@ def run_many(
         return [one(k) for k in range(len(sims))]
     from concurrent.futures import ThreadPoolExecutor
 
-    with installed_callbacks(*engine.pointers()), ThreadPoolExecutor(threads) as pool:
+    with ThreadPoolExecutor(threads) as pool:  # the compiled callbacks are shared by the worlds
         return list(pool.map(one, range(len(sims))))
 
 

@@ -2,11 +2,14 @@
 (``mjswarm sweep FILE --scheduler tcp://HOST:8786``). Start it with::
 
     dask scheduler                                    # on HOST, listens on tcp://HOST:8786
-    dask worker tcp://HOST:8786 --nthreads 1 --nworkers 2    # on every machine, 1 per core
+    dask worker tcp://HOST:8786 --nthreads 2               # on every machine, threads = cores
     mjswarm sweep study.toml --scheduler tcp://HOST:8786
 
-Every worker needs mjswarm installed and must run one thread (``--nthreads 1``; a worker with
-more threads is refused: MuJoCo callbacks are one global slot per process). A task whose worker
+Every worker needs mjswarm installed. A worker may run several worlds at once on its threads: the
+compiled callbacks are reentrant and shared by the worlds of a process
+(:func:`mjswarm.sim.callbacks.installed_callbacks`). A run that needs the NumPy backend (a kind
+without compiled kernels) cannot share a process with others and fails with a one-line error on
+such a worker; give those sweeps workers with ``--nthreads 1``. A task whose worker
 dies is rescheduled by Dask, and after ``distributed.scheduler.allowed-failures`` deaths (default
 3; set on the scheduler, e.g. ``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=1 dask scheduler``)
 is recorded as failed ("worker died ..."). Workers never render.
@@ -25,33 +28,15 @@ from mjswarm.sweep.spec import Run, one_line
 
 
 def _dask_execute(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
-    """:func:`execute_run` as a Dask task, refused on a worker with more than one thread."""
-    from distributed import get_worker
-
-    nthreads = get_worker().state.nthreads
-    if nthreads != 1:
-        return {
-            "status": "failed",
-            "error": f"Dask worker {get_worker().address} runs {nthreads} threads; MuJoCo "
-            "callbacks are one global slot per process: start workers with --nthreads 1",
-            "worker": get_worker().address,
-        }
+    """:func:`execute_run` as a Dask task (several may run on one worker's threads)."""
     return execute_run(base, overrides)
 
 
 def _check_workers(client: Any, address: str) -> None:
-    """Refuse a cluster without workers, or with a worker that runs more than one thread."""
-    nthreads = client.nthreads()
-    if not nthreads:
+    """Refuse a cluster without workers."""
+    if not client.nthreads():
         raise ValueError(
-            f"the Dask scheduler {address} has no workers; start them with "
-            f"'dask worker {address} --nthreads 1'"
-        )
-    bad = sorted(w for w, n in nthreads.items() if n != 1)
-    if bad:
-        raise ValueError(
-            f"Dask workers must run one thread each (MuJoCo callbacks are per process), "
-            f"but {bad[0]} runs {nthreads[bad[0]]}: start them with --nthreads 1"
+            f"the Dask scheduler {address} has no workers; start them with 'dask worker {address}'"
         )
 
 
