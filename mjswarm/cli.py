@@ -371,12 +371,7 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="mjswarm", description="Swarm robots in MuJoCo (Yazici & Temeltas reproduction)."
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
-
+def _parser_model(sub) -> None:
     p = sub.add_parser("model", help="print the composed MuJoCo model of a scenario")
     p.add_argument("scenario", nargs="?", help="bundled scenario name or .toml file")
     p.add_argument("--robots", type=int, default=3, help="number of robots (default 3)")
@@ -386,12 +381,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--xml", action="store_true", help="print the MJCF XML")
     p.set_defaults(func=_cmd_model)
 
+
+def _parser_demo(sub) -> None:
     p = sub.add_parser("demo", help="robots under a constant force (speed vs closed form)")
     p.add_argument("--robots", type=int, default=3)
     p.add_argument("--force", type=float, default=15.0, help="force along x [N]")
     p.add_argument("--duration", type=float, default=10.0, help="[s]")
     p.set_defaults(func=_cmd_demo)
 
+
+def _parser_run(sub) -> None:
     p = sub.add_parser("run", help="simulate a scenario and print its Table-III summary")
     _add_scenario_args(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -417,6 +416,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_run)
 
+
+def _parser_steps(sub) -> None:
     p = sub.add_parser("steps", help="the step-response study: Tables I and II vs the paper")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.add_argument("--out", metavar="DIR", help="also write the figures (Figs. 2, 3, responses)")
@@ -424,6 +425,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timestep", type=float, default=0.001, help="[s] (default 0.001)")
     p.set_defaults(func=_cmd_steps)
 
+
+def _parser_paper(sub) -> None:
     p = sub.add_parser("paper", help="regenerate the paper's tables, figures, video, recording")
     p.add_argument("--out", default="out/paper", metavar="DIR", help="(default out/paper)")
     p.add_argument("--duration", type=float, help="swarm run length [s] (default: 80)")
@@ -436,10 +439,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_cmd_paper)
 
+
+def _parser_view(sub) -> None:
     p = sub.add_parser("view", help="open a saved .rrd recording in the rerun viewer")
     p.add_argument("path", help="the .rrd file")
     p.set_defaults(func=_cmd_view)
 
+
+def _parser_compare(sub) -> None:
     from mjswarm.output.video import CAMERAS, DEFAULT_RUNS  # light: mujoco loads when rendering
 
     p = sub.add_parser(
@@ -469,6 +476,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_cmd_compare)
 
+
+def _parser_sweep(sub) -> None:
     p = sub.add_parser(
         "sweep",
         help="run a parameter sweep (local processes or Dask) into SQLite; report, export",
@@ -491,6 +500,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="folder of the report's PNGs (default: the db's)")
     p.add_argument("--export", metavar="PATH", help="write the rows to a .csv or .parquet file")
     p.set_defaults(func=_cmd_sweep)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mjswarm", description="Swarm robots in MuJoCo (Yazici & Temeltas reproduction)."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    _parser_model(sub)
+    _parser_demo(sub)
+    _parser_run(sub)
+    _parser_steps(sub)
+    _parser_paper(sub)
+    _parser_view(sub)
+    _parser_compare(sub)
+    _parser_sweep(sub)
     return parser
 
 
