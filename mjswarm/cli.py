@@ -101,6 +101,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         video_width=width,
         video_height=height,
         fps=args.fps,
+        speed=args.speed,
         rerun=not args.no_rerun,
         quiet=args.quiet,
     )
@@ -183,9 +184,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         with VideoProgress(f"video {args.video}", enabled=not args.quiet) as progress:
             if len(results) == 1:
-                render_video(results[0][1], args.video, progress=progress)
+                render_video(results[0][1], args.video, progress=progress, speed=DEFAULT_SPEED)
             else:
-                render_comparison(results, args.video, progress=progress)
+                render_comparison(results, args.video, progress=progress, speed=DEFAULT_SPEED)
         print(f"wrote {args.video}", file=sys.stderr)
     summaries = [r.summary() for _, r in results]
     if args.json:
@@ -226,6 +227,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from mjswarm.output.video import (
         check_options,
         check_path,
+        check_speed,
         grid_layout,
         parse_runs,
         render_comparison,
@@ -235,6 +237,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     pairs = parse_runs(args.runs)
     check_options(args.width, args.height, args.fps, args.camera)
+    check_speed(args.speed)
     path = check_path(args.out)
     grid_layout(len(pairs), args.width, args.height)
     scenarios = [
@@ -256,6 +259,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             camera=args.camera,
             progress=progress,
             antialias=args.antialias,
+            speed=args.speed,
         )
     print(f"wrote {path}", file=sys.stderr)
     return 0
@@ -347,6 +351,9 @@ def _sweep_report(args: argparse.Namespace, sweep, db_path) -> int:
     return 0
 
 
+DEFAULT_SPEED = 4.0  # [s/s] simulated seconds per video second of the videos the CLI renders
+
+
 def _positive_int(text: str) -> int:
     """An argparse type: an integer >= 1 (argparse turns the ValueError into a usage error)."""
     try:
@@ -433,7 +440,9 @@ def _parser_paper(sub) -> None:
     p.add_argument("--timestep", type=float, help="physics step [s] (default: 0.001)")
     p.add_argument("--step-duration", type=float, default=15.0, help="step horizon [s]")
     p.add_argument("--video-size", default="1280x720", help="WxH, multiples of 16")
-    p.add_argument("--fps", type=int, default=30)
+    p.add_argument("--fps", type=int, default=30, help="frames per video second")
+    speed_help = f"simulated seconds per video second (default {DEFAULT_SPEED:g})"
+    p.add_argument("--speed", type=float, default=DEFAULT_SPEED, help=speed_help)
     p.add_argument("--no-video", action="store_true", help="skip comparison.mp4")
     p.add_argument("--no-rerun", action="store_true", help="skip paper.rrd")
     p.add_argument("--quiet", action="store_true", help="no progress display")
@@ -470,7 +479,10 @@ def _parser_compare(sub) -> None:
     )
     p.add_argument("--width", type=_int, default=1280, help="[px], multiple of 16")
     p.add_argument("--height", type=_int, default=720, help="[px], multiple of 16")
-    p.add_argument("--fps", type=float, default=30.0, help="frames per simulated second")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per video second")
+    p.add_argument("--speed", type=float, default=DEFAULT_SPEED,
+                   help=f"simulated seconds per video second (default {DEFAULT_SPEED:g}: an 80 s "
+                   "run plays in 20 s)")  # fmt: skip
     p.add_argument("--camera", choices=CAMERAS, default="top", help="view (default top)")
     p.add_argument("--antialias", action="store_true", help="multisampling (2-3x slower)")
     p.add_argument("--quiet", action="store_true", help="no progress display")

@@ -69,7 +69,8 @@ class PaperOptions:
     video: bool = True
     video_width: int = 1280
     video_height: int = 720
-    fps: int = 30
+    fps: int = 30  # frames per video second
+    speed: float = 4.0  # simulated seconds per video second: the 80 s runs play in 20 s
     rerun: bool = True
     quiet: bool = False
 
@@ -136,6 +137,11 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
     from mjswarm.output import figures
     from mjswarm.studies import steps
 
+    if opts.video:  # bad video options fail before any work
+        from mjswarm.output.video import check_options, check_speed
+
+        check_options(opts.video_width, opts.video_height, opts.fps, "top")
+        check_speed(opts.speed)
     out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
     cache = out / ".cache"
@@ -195,7 +201,8 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
     else:
         stages.begin("skipped (--no-rerun)")
     if opts.video:
-        stages.begin(f"comparison.mp4 ({opts.video_width}x{opts.video_height}, {opts.fps} fps)")
+        stages.begin(f"comparison.mp4 ({opts.video_width}x{opts.video_height}, {opts.fps} fps, "
+                     f"x{opts.speed:g})")  # fmt: skip
         from mjswarm.output.video import render_comparison
 
         names = [f"{field}_{ctrl}" for field in FIELDS for ctrl in CONTROLLERS]
@@ -203,7 +210,7 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
         with Progress("      video", enabled=not opts.quiet) as progress:
             render_comparison(
                 grid, str(out / "comparison.mp4"), width=opts.video_width,
-                height=opts.video_height, fps=opts.fps, progress=progress,
+                height=opts.video_height, fps=opts.fps, progress=progress, speed=opts.speed,
             )  # fmt: skip
         stages.end()
     else:
@@ -421,6 +428,8 @@ def _command(opts: PaperOptions) -> str:
         parts.append("--no-video")
     elif (opts.video_width, opts.video_height, opts.fps) != (1280, 720, 30):
         parts.append(f"--video-size {opts.video_width}x{opts.video_height} --fps {opts.fps}")
+    if opts.video and opts.speed != PaperOptions.speed:
+        parts.append(f"--speed {opts.speed:g}")
     if not opts.rerun:
         parts.append("--no-rerun")
     return " ".join(parts)

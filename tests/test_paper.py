@@ -55,7 +55,7 @@ def test_every_file_exists_and_parses(paper_dir):
     import imageio_ffmpeg
 
     n, _ = imageio_ffmpeg.count_frames_and_secs(str(paper_dir / "comparison.mp4"))
-    assert abs(n - 4 * 5) <= 1
+    assert n == int(4 * 5 / 4.0) + 1  # 4 s at 5 frames per video second, 4 s of run per second
     import rerun as rr
 
     entities = set()

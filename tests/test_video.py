@@ -465,6 +465,8 @@ def test_compare_command_writes_a_side_by_side_video(tmp_path, capsys):
             "128",
             "--fps",
             "10",
+            "--speed",
+            "1",
             "--quiet",
         ]
     )
@@ -474,3 +476,20 @@ def test_compare_command_writes_a_side_by_side_video(tmp_path, capsys):
     left, right = frames[-1, :, :160].astype(float), frames[-1, :, 160:].astype(float)
     assert np.abs(left - right).mean() > 2.0
     assert f"wrote {out}" in capsys.readouterr().err
+
+
+@pytest.mark.render
+def test_playback_speed_sets_the_frames_and_the_duration(run4, tmp_path):
+    """At speed 4 the video shows 4 simulated seconds per second: floor(D fps / 4) + 1 frames
+    taken at t = 4 k / fps, and it plays for that many frames / fps seconds."""
+    import imageio_ffmpeg
+
+    out = tmp_path / "fast.mp4"
+    video.render_video(run4, out, width=160, height=128, fps=8, speed=4.0)
+    duration = float(run4.trajectory.t[-1])
+    n, secs = imageio_ffmpeg.count_frames_and_secs(str(out))
+    assert n == int(duration * 8 / 4) + 1
+    assert secs == pytest.approx(n / 8, abs=1 / 8)
+    np.testing.assert_allclose(video.frame_times(duration, 8, 4.0), np.arange(n) * 0.5)
+    with pytest.raises(ValueError, match="speed must be a positive number"):
+        video.render_video(run4, tmp_path / "x.mp4", width=160, height=128, speed=0)

@@ -1,6 +1,7 @@
 """Frame timing, comparison grids and camera paths of a video (pure NumPy, no OpenGL).
 
-Frames: frame ``k`` shows simulation time ``t_k = k / fps``; a run of duration ``D`` gives
+Frames: frame ``k`` shows simulation time ``t_k = k speed / fps`` (``speed`` simulated seconds
+per video second, 1 by default); a run of duration ``D`` gives
 ``floor(D * fps) + 1`` frames, ``t = 0 .. D`` inclusive (so the last frame shows the final
 state; ``ceil(D * fps)`` frames up to one more). Positions at ``t_k`` are interpolated linearly
 between the trajectory's samples.
@@ -34,6 +35,15 @@ FOLLOW_TAU = 1.5  # [s] time constant of the following camera's smoothing
 PERSPECTIVE_ELEVATION = -55.0  # [deg]
 
 
+def check_speed(speed: Any) -> float:
+    """The playback speed (simulated seconds per video second) as a float, or a ValueError."""
+    ok = isinstance(speed, int | float) and not isinstance(speed, bool)
+    if not ok or not math.isfinite(speed) or speed <= 0:
+        raise ValueError(f"speed must be a positive number of simulated seconds per video "
+                         f"second, got {speed!r}")  # fmt: skip
+    return float(speed)
+
+
 def check_options(width: Any, height: Any, fps: Any, camera: Any) -> None:
     """Check a video's frame size [px], frame rate [1/s] and camera name.
 
@@ -62,10 +72,13 @@ def check_options(width: Any, height: Any, fps: Any, camera: Any) -> None:
         raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
 
 
-def frame_times(duration: float, fps: float) -> np.ndarray:
-    """Frame times ``k / fps`` [s] for ``k = 0 .. floor(duration * fps)`` (both ends included)."""
-    n = int(math.floor(duration * fps + 1e-9)) + 1
-    return np.arange(n) / float(fps)
+def frame_times(duration: float, fps: float, speed: float = 1.0) -> np.ndarray:
+    """Frame times ``k speed / fps`` [s] for ``k = 0 .. floor(duration * fps / speed)`` (both
+    ends included): ``fps`` frames per video second, ``speed`` simulated seconds per video
+    second."""
+    rate = fps / speed  # frames per simulated second
+    n = int(math.floor(duration * rate + 1e-9)) + 1
+    return np.arange(n) / float(rate)
 
 
 def sample_positions(t: np.ndarray, pos: np.ndarray, times: np.ndarray) -> np.ndarray:

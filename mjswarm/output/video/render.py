@@ -28,6 +28,7 @@ from mjswarm.output.video import encode, gl
 from mjswarm.output.video.camera import (
     camera_views,
     check_options,
+    check_speed,
     frame_times,
     grid_layout,
     sample_positions,
@@ -56,6 +57,7 @@ class _RunFrames:
         camera: str,
         label: str | None,
         antialias: bool,
+        speed: float = 1.0,
     ):
         import mujoco
 
@@ -63,7 +65,7 @@ class _RunFrames:
         from mjswarm.sim.model import build_model
 
         s, tr = result.scenario, result.trajectory
-        self.scenario, self.height, self.label = s, height, label
+        self.scenario, self.height, self.label, self.speed = s, height, label, speed
         own = times[times <= float(tr.t[-1]) + 1e-9]
         if len(own) == 0:
             own = times[:1]
@@ -137,8 +139,9 @@ class _RunFrames:
         self.decorations.draw(Scene(r.scene), self.times[k], self.pos[k], mpp)
         img = r.render()
         s, t = self.scenario, self.times[k]
+        pace = f"   x{self.speed:g}" if self.speed != 1.0 else ""
         lines = [
-            f"t = {t:6.2f} s   {self.phase[k]}",
+            f"t = {t:6.2f} s   {self.phase[k]}{pace}",
             f"field {s.field.kind}   controller {s.controller.kind}",
         ]
         if self.label:
@@ -159,6 +162,7 @@ def render_runs(
     camera: str,
     progress: ProgressFn | None,
     antialias: bool,
+    speed: float = 1.0,
 ) -> None:
     """Render ``runs`` (1 = a single video, 2-4 = a comparison grid) into ``path`` with this
     process's OpenGL backend (options checked by the caller).
@@ -169,7 +173,7 @@ def render_runs(
     """
     tiles = grid_layout(len(runs), width, height)
     duration = max(float(r.trajectory.t[-1]) for _, r in runs)
-    times = frame_times(duration, fps)
+    times = frame_times(duration, fps, speed)
     makers: list[_RunFrames] = []
     try:
         for (label, result), (_, _, w, h) in zip(runs, tiles, strict=True):
@@ -179,10 +183,11 @@ def render_runs(
                     times,
                     width=w,
                     height=h,
-                    fps=fps,
+                    fps=fps / speed,  # frames per simulated second (the camera's smoothing)
                     camera=camera,
                     label=label,
                     antialias=antialias,
+                    speed=speed,
                 )
             )
         if len(runs) == 1:
@@ -216,6 +221,7 @@ def render_video(
     progress: ProgressFn | None = None,
     label: str | None = None,
     antialias: bool = False,
+    speed: float = 1.0,
 ) -> str:
     """Render one run into an mp4 (H.264).
 
@@ -224,12 +230,13 @@ def render_video(
         path: Output file; written atomically (see :mod:`~mjswarm.output.video.encode`).
         width: Frame width [px], a multiple of 16, at most ``MAX_WIDTH``.
         height: Frame height [px], a multiple of 16, at most ``MAX_HEIGHT``.
-        fps: Frames per simulated second; frame ``k`` shows ``t = k / fps``.
+        fps: Frames per video second; frame ``k`` shows ``t = k speed / fps``.
         camera: ``"top"`` (following, default), ``"perspective"`` (following) or ``"fixed"``.
         progress: Optional ``progress(fraction, note)``; the note gives frames done and
             frames per second (``mjswarm.output.progress.Progress`` adds elapsed time and ETA).
         label: Optional title drawn at the top-left.
         antialias: Multisample anti-aliasing (2-3x slower on llvmpipe).
+        speed: Simulated seconds per video second (4: an 80 s run plays in 20 s).
 
     Returns:
         ``path`` as a string.
@@ -248,6 +255,7 @@ def render_video(
         camera=camera,
         progress=progress,
         antialias=bool(antialias),
+        speed=check_speed(speed),
     )
     gl.render_with_fallback(render_runs, [(label, result)], path, options)
     return path
@@ -263,6 +271,7 @@ def render_comparison(
     camera: str = "top",
     progress: ProgressFn | None = None,
     antialias: bool = False,
+    speed: float = 1.0,
 ) -> str:
     """Render 2 to 4 labelled runs side by side (1 x 2) or in a 2 x 2 grid into one mp4.
 
@@ -291,6 +300,7 @@ def render_comparison(
         camera=camera,
         progress=progress,
         antialias=bool(antialias),
+        speed=check_speed(speed),
     )
     gl.render_with_fallback(render_runs, runs, path, options)
     return path
