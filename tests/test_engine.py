@@ -126,7 +126,7 @@ def test_scalar_loop_matches_the_numpy_law_for_every_option(field, controller):
                 pos, vel, state = random_state(n, rng, state)
                 u, new, v_ref = reference.control(state.reshape(
                     reference.initial_state(n).shape), 0.0, pos, vel, 1e-3)  # fmt: skip
-                ud = np.zeros(engine.userdata_size(packed, n))
+                ud = np.zeros(onboard.size(packed, n))
                 onboard.write(ud, packed, n, 1e-3)
                 o = onboard.offsets_of(packed, n)
                 ud[o["pending"] : o["pending"] + state.size] = state.ravel()

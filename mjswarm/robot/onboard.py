@@ -67,18 +67,21 @@ def layout(n_robots: int, n_obstacles: int, state_rows: int, n_field_p: int, n_c
     return offsets, at
 
 
-def size(law, n_robots: int) -> int:
-    """The words of world memory the packed law ``law`` needs for ``n_robots`` robots."""
+def layout_of(law, n_robots: int):
+    """:func:`layout` for the packed law ``law`` (a :class:`mjswarm.robot.law.Law`)."""
     field_p, ctrl_p, _ = law.packed
     state_rows = law.initial_state(n_robots).shape[0]
-    return layout(n_robots, len(law.obstacles), state_rows, len(field_p), len(ctrl_p))[1]
+    return layout(n_robots, len(law.obstacles), state_rows, len(field_p), len(ctrl_p))
+
+
+def size(law, n_robots: int) -> int:
+    """The words of world memory the packed law ``law`` needs for ``n_robots`` robots."""
+    return layout_of(law, n_robots)[1]
 
 
 def offsets_of(law, n_robots: int) -> dict[str, int]:
     """The offsets of the arrays of :func:`layout` for ``law`` and ``n_robots`` robots."""
-    field_p, ctrl_p, _ = law.packed
-    state_rows = law.initial_state(n_robots).shape[0]
-    return layout(n_robots, len(law.obstacles), state_rows, len(field_p), len(ctrl_p))[0]
+    return layout_of(law, n_robots)[0]
 
 
 def write(ud: np.ndarray, law, n_robots: int, dt: float) -> None:
@@ -86,9 +89,9 @@ def write(ud: np.ndarray, law, n_robots: int, dt: float) -> None:
     :class:`mjswarm.robot.law.Law`) of ``n_robots`` robots and physics step ``dt`` [s]."""
     field_p, ctrl_p, plant_p = law.packed
     state = law.initial_state(n_robots)
-    offsets, size = layout(n_robots, len(law.obstacles), state.shape[0], len(field_p), len(ctrl_p))
-    if ud.shape != (size,):
-        raise ValueError(f"userdata must have {size} words for this law, got {ud.shape}")
+    offsets, words = layout_of(law, n_robots)
+    if ud.shape != (words,):
+        raise ValueError(f"userdata must have {words} words for this law, got {ud.shape}")
     ud[:] = 0.0
     ud[N], ud[M], ud[DT], ud[STATE_TIME] = n_robots, len(law.obstacles), dt, -math.inf
     ud[FIELD_CODE], ud[CTRL_CODE], ud[SENSING] = law.field_code, law.ctrl_code, law.sensing_range

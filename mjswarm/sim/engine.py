@@ -234,7 +234,7 @@ class World:
 
     Args:
         law: the packed :class:`mjswarm.robot.law.Law`.
-        d: the world's data; its model must reserve :func:`userdata_size` words.
+        d: the world's data; its model must reserve :func:`mjswarm.robot.onboard.size` words.
         rows: samples per chunk; record_every: keep one sample in so many.
     """
 
@@ -267,8 +267,3 @@ class World:
     def record_all(self) -> None:
         """Record every sample from now on (the final one)."""
         self.d.userdata[EVERY] = 1
-
-
-def userdata_size(law, n_robots: int) -> int:
-    """The ``nuserdata`` a model needs for ``law`` with ``n_robots`` robots."""
-    return onboard.size(law, n_robots)
