@@ -40,10 +40,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     import numpy as np
 
+    from mjswarm.checks import number
     from mjswarm.scenarios import layout
     from mjswarm.sim.model import build_model
     from mjswarm.sim.simulation import ConstantForce, Simulation, zero_reference
 
+    number("--duration", args.duration, low=0.0, high=1000.0)  # [s]: a demo, 1e6 steps at most
+    number("--force", args.force)  # [N]
     scenario = layout(args.robots, 0)
     model = build_model(scenario)
     force = np.array([args.force, 0.0])
@@ -127,50 +130,35 @@ def _load(args: argparse.Namespace):
     return load_scenario(args.scenario, overrides)
 
 
+def _check_run_outputs(args: argparse.Namespace) -> None:
+    """Every output location of ``mjswarm run``, checked (or created) before the first step."""
+    from mjswarm.output.files import check_output_dir, check_output_file
+
+    if args.out:
+        check_output_dir(args.out, what="--out")
+    if args.video:
+        check_output_file(args.video, what="--video", suffixes=(".mp4",))
+    if args.rrd:
+        check_output_file(args.rrd, what="--rrd")
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     import contextlib
 
-    from mjswarm.output.progress import Progress
     from mjswarm.scenarios import with_changes
-    from mjswarm.sim.simulation import SimulationError
-    from mjswarm.studies.run import format_summary, run_scenario
 
     base = _load(args)
     runs = [(base.controller.kind if not args.compare else None, base)]
     if args.compare:
         runs = [(label, with_changes(base, overrides)) for label, overrides in _compare(args)]
+    _check_run_outputs(args)
     recording = contextlib.nullcontext()
     if args.rrd or args.viewer or args.connect:
         from mjswarm.output.recording import Recording
 
         recording = Recording(rrd=args.rrd, connect=args.connect, viewer=args.viewer)
-    results = []
     with recording as rec:
-        for label, scenario in runs:
-            name = label or f"{scenario.field.kind}_{scenario.controller.kind}"
-            logger = rec.run_logger(name, scenario) if rec is not None else None
-            text = f"run {scenario.name} {scenario.field.kind}/{scenario.controller.kind}"
-            try:
-                with Progress(text, enabled=not args.quiet) as progress:
-                    result = run_scenario(
-                        scenario,
-                        chunk_observers=[logger] if logger else [],
-                        progress=progress,
-                        backend=args.backend,
-                        record_every=args.record_every,
-                    )
-            except SimulationError as e:
-                if logger is not None:
-                    logger.fail(e)
-                if args.out and e.partial is not None:
-                    from mjswarm.output.files import write_trajectory
-
-                    path = write_trajectory(e.partial, f"{args.out}/{name}_partial.npz")
-                    print(f"wrote {path} (samples up to the failure)", file=sys.stderr)
-                raise
-            if logger is not None:
-                logger.finish(result)
-            results.append((name, result))
+        results = [_one_run(args, label, scenario, rec) for label, scenario in runs]
     for name, result in results:
         if args.out:
             from mjswarm.output.files import write_run_outputs
@@ -179,21 +167,79 @@ def _cmd_run(args: argparse.Namespace) -> int:
             for path in write_run_outputs(result, args.out, stem=stem):
                 print(f"wrote {path}", file=sys.stderr)
     if args.video:
-        from mjswarm.output.progress import Progress as VideoProgress
-        from mjswarm.output.video import render_comparison, render_video
+        _run_video(args, results)
+    _print_summaries(args, [r.summary() for _, r in results])
+    return 0
 
-        with VideoProgress(f"video {args.video}", enabled=not args.quiet) as progress:
-            if len(results) == 1:
-                render_video(results[0][1], args.video, progress=progress, speed=DEFAULT_SPEED)
-            else:
-                render_comparison(results, args.video, progress=progress, speed=DEFAULT_SPEED)
-        print(f"wrote {args.video}", file=sys.stderr)
-    summaries = [r.summary() for _, r in results]
+
+def _one_run(args, label, scenario, rec):
+    """``(name, result)`` of one run of ``mjswarm run``; on a failure or Ctrl-C the samples so
+    far are kept (``--out``) and, with ``--json``, the error is printed as JSON too."""
+    from mjswarm.output.progress import Progress
+    from mjswarm.sim.simulation import SimulationError
+    from mjswarm.studies.run import run_scenario
+
+    name = label or f"{scenario.field.kind}_{scenario.controller.kind}"
+    logger = rec.run_logger(name, scenario) if rec is not None else None
+    text = f"run {scenario.name} {scenario.field.kind}/{scenario.controller.kind}"
+    try:
+        with Progress(text, enabled=not args.quiet) as progress:
+            result = run_scenario(
+                scenario,
+                chunk_observers=[logger] if logger else [],
+                progress=progress,
+                backend=args.backend,
+                record_every=args.record_every,
+            )
+    except (SimulationError, KeyboardInterrupt) as e:
+        if logger is not None:
+            logger.fail(e if isinstance(e, SimulationError) else "interrupted (Ctrl-C)")
+        partial = getattr(e, "partial", None)
+        if args.out and partial is not None and len(partial):
+            from mjswarm.output.files import write_trajectory
+
+            e.saved = write_trajectory(partial, f"{args.out}/{name}_partial.npz")
+        if args.json:
+            error = str(e) if isinstance(e, SimulationError) else "interrupted (Ctrl-C)"
+            _print_summaries(args, [_failure_summary(scenario, partial, error)])
+        raise
+    if logger is not None:
+        logger.finish(result)
+    return name, result
+
+
+def _failure_summary(scenario, partial, error: str) -> dict:
+    """The JSON of a run that did not finish: the error and the summary of its samples."""
+    from mjswarm.studies.run import RunResult, offline_phases
+
+    out = {"scenario": scenario.name, "error": error, "partial": None}
+    if partial is not None and len(partial):
+        result = RunResult(scenario, partial, offline_phases(scenario, partial), float("nan"))
+        out["partial"] = {k: v for k, v in result.summary().items() if k != "wall_time"}
+        out["partial"]["samples"] = len(partial)
+        out["partial"]["until"] = float(partial.t[-1])
+    return out
+
+
+def _run_video(args, results) -> None:
+    from mjswarm.output.progress import Progress
+    from mjswarm.output.video import render_comparison, render_video
+
+    with Progress(f"video {args.video}", enabled=not args.quiet) as progress:
+        if len(results) == 1:
+            render_video(results[0][1], args.video, progress=progress, speed=DEFAULT_SPEED)
+        else:
+            render_comparison(results, args.video, progress=progress, speed=DEFAULT_SPEED)
+    print(f"wrote {args.video}", file=sys.stderr)
+
+
+def _print_summaries(args, summaries: list[dict]) -> None:
+    from mjswarm.studies.run import format_summary
+
     if args.json:
         print(json.dumps(summaries[0] if len(summaries) == 1 else summaries, indent=1))
     else:
         print("\n\n".join(format_summary(s) for s in summaries))
-    return 0
 
 
 def _compare(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
@@ -305,10 +351,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 128 + signum
-    print(
-        f"sweep {sweep.name}: {stats.total} runs, {stats.skipped} already done, {stats.done} run "
-        f"now ({stats.failed} failed), {stats.runs_per_s:.2f} runs/s; results in {db_path}"
-    )
+    print(stats.describe(sweep.name, db_path))
+    hint = stats.failure_hint()
+    if hint:
+        print(f"mjswarm: {hint}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -541,8 +588,17 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:
         return 0
     except RuntimeError as e:  # SimulationError and friends
-        print(f"mjswarm: error: {e}", file=sys.stderr)
+        print(f"mjswarm: error: {e}{_saved(e)}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt as e:
+        print(f"mjswarm: interrupted (Ctrl-C){_saved(e)}", file=sys.stderr)
+        return 130
+
+
+def _saved(error: BaseException) -> str:
+    """Where a failed run's samples were kept, if they were (``--out``)."""
+    saved = getattr(error, "saved", None)
+    return f"; the samples up to then are in {saved}" if saved else ""
 
 
 if __name__ == "__main__":

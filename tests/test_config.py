@@ -36,6 +36,10 @@ BAD = [
     ),
     (["target.position=[18.0, -2.0]"], "target.position = .* lies inside the repulsive region"),
     (["duration=nan"], "duration must be a finite number"),
+    (
+        ["plant.mass=1e-4"],
+        r"timestep \* plant.friction \* plant.max_speed / plant.mass = 2.5 must be <= 2",
+    ),
 ]
 
 
@@ -102,3 +106,16 @@ def test_cli_prints_the_composed_model():
     assert proc.stdout.lstrip().startswith("<mujoco")
     for name in ("robot0/x", "robot2/fy", "obstacle0/post", "target/pad"):
         assert f'"{name}"' in proc.stdout
+
+
+def test_the_speed_limit_holds_for_light_robots_within_the_bound():
+    """At ``timestep * friction * max_speed / mass = 1.25`` (a 0.2 g robot) the drive still
+    keeps every robot at or under max_speed, on both backends."""
+    import numpy as np
+
+    from mjswarm.studies.run import run_scenario
+
+    s = load_scenario("paper", ["plant.mass=2e-4", "duration=0.5", "controller.kind=smc"])
+    for backend in ("numpy", "numba"):
+        vel = run_scenario(s, backend=backend).trajectory.vel
+        assert np.linalg.norm(vel, axis=-1).max() <= s.plant.max_speed * (1 + 1e-9)

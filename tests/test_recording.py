@@ -398,14 +398,18 @@ def test_recording_needs_a_sink():
         Recording()
 
 
-def test_rrd_in_a_missing_directory_names_the_path(tmp_path):
-    bad = tmp_path / "nope" / "out.rrd"
-    with pytest.raises(
-        ValueError, match=re.escape(f"directory '{tmp_path / 'nope'}' does not exist")
-    ):
-        Recording(rrd=bad)
+def test_rrd_paths_follow_the_one_rule_for_outputs(tmp_path):
+    """Missing folders are created (as for --out and --video); a folder or a path under a file
+    is refused, naming the path."""
+    with Recording(rrd=tmp_path / "new" / "out.rrd"):
+        pass
+    assert (tmp_path / "new" / "out.rrd").is_file()
     with pytest.raises(ValueError, match="is a directory"):
         Recording(rrd=tmp_path)
+    (tmp_path / "file").write_text("x")
+    bad = tmp_path / "file" / "out.rrd"
+    with pytest.raises(ValueError, match=re.escape(f"recording '{bad}' cannot be written")):
+        Recording(rrd=bad)
 
 
 @pytest.mark.parametrize("url", ["http://127.0.0.1:9876/proxy", "rerun+http://127.0.0.1:9876"])

@@ -5,6 +5,7 @@ import csv
 import hashlib
 import json
 import math
+import os
 import signal
 import sqlite3
 import statistics
@@ -611,3 +612,237 @@ def test_a_different_base_is_refused_on_resume(db_a, tmp_path):
 
 def test_bench_throughput():
     assert sw.bench_throughput(1, 3) > 0
+
+
+# --- bad paths, one writer, failures that remain (issue 16) -----------------------------------
+
+# two short runs (1 s at 2 ms) that complete
+SWEEP_OK = SHORT.format(top="", body='[axes]\n"controller.kind" = ["pid", "smc"]\n')
+
+
+def one_error_line(err: str, *names: str) -> str:
+    """The single ``mjswarm: error: ...`` line of ``err``, which names every one of ``names``."""
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("mjswarm: error: "), err
+    for name in names:
+        assert name in lines[0], (name, err)
+    return lines[0]
+
+
+BAD_PATHS = [  # (id, arguments after the sweep file, names in the message)
+    ("junk db: run", ["--db", "{junk}", "--quiet"], ["junk.sqlite", "not a usable sweep database"]),
+    ("junk db: report", ["--report", "--db", "{junk}"], ["junk.sqlite", "not a readable"]),
+    ("junk db: export", ["--export", "{tmp}/o.csv", "--db", "{junk}"], ["junk.sqlite"]),
+    ("junk db: dry run", ["--dry-run", "--db", "{junk}"], ["junk.sqlite"]),
+    ("directory db: run", ["--db", "{tmp}", "--quiet"], ["--db", "is a directory"]),
+    ("directory db: report", ["--report", "--db", "{tmp}"], ["--db", "is a directory"]),
+    ("db under a file", ["--db", "{file}/x.sqlite"], ["x.sqlite", "is not a directory"]),
+    (
+        "export under a file",
+        ["--export", "{file}/out.csv"],
+        ["--export", "out.csv", "not a folder"],
+    ),
+    ("export to a folder", ["--export", "{tmp}/d.csv"], ["--export", "d.csv", "is a folder"]),
+    ("report out under a file", ["--report", "--out", "{file}/rep"], ["--out", "rep"]),
+    ("report out is a file", ["--report", "--out", "{file}"], ["--out", "is a file"]),
+]
+
+
+@pytest.mark.parametrize(
+    ("args", "names"), [b[1:] for b in BAD_PATHS], ids=[b[0] for b in BAD_PATHS]
+)
+def test_bad_database_and_output_paths_are_one_line_errors(db_a, tmp_path, capsys, args, names):
+    sweep, db = db_a
+    (tmp_path / "junk.sqlite").write_text("junk\n")
+    (tmp_path / "file").write_text("a file\n")
+    (tmp_path / "d.csv").mkdir()
+    where = {"junk": tmp_path / "junk.sqlite", "tmp": tmp_path, "file": tmp_path / "file"}
+    argv = [a.format(**where) for a in args]
+    if "--db" not in argv:
+        argv += ["--db", str(db)]
+    before = rows_by_id(db)
+    capsys.readouterr()
+    assert cli_main(["sweep", str(sweep.path), *argv]) == 2
+    one_error_line(capsys.readouterr().err, *names)
+    assert (tmp_path / "junk.sqlite").read_text() == "junk\n"  # left as it was
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.csv", "file", "junk.sqlite"]
+    assert rows_by_id(db) == before  # no finished run lost
+
+
+def test_a_read_only_folder_is_a_one_line_error(db_a):
+    """Run as a non-root user: as root through ``setpriv`` as nobody, in a folder of /tmp that
+    nobody can enter (pytest's tmp_path is private to root)."""
+    import shutil
+    import tempfile
+
+    sweep, db = db_a
+    prefix: list[str] = []
+    if os.geteuid() == 0:
+        if shutil.which("setpriv") is None:
+            pytest.skip("root writes into read-only folders, and setpriv is missing to drop it")
+        prefix = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"]
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        root.chmod(0o777)
+        shutil.copy(sweep.path, root / "study.toml")
+        shutil.copy(db, root / "study.sqlite")
+        for f in root.iterdir():
+            f.chmod(0o666)
+        (root / "ro").mkdir(mode=0o555)
+        (root / "ro").chmod(0o555)
+        for argv in (
+            ["--db", "ro/x.sqlite", "--quiet"],
+            ["--export", "ro/out.csv"],
+            ["--report", "--out", "ro/rep"],
+        ):
+            command = [*prefix, sys.executable, "-m", "mjswarm", "sweep", "study.toml", *argv]
+            result = subprocess.run(command, cwd=root, capture_output=True, text=True, timeout=120)
+            assert result.returncode == 2, result.stderr
+            one_error_line(result.stderr, "ro", "not writable")
+        assert list((root / "ro").iterdir()) == []
+
+
+def test_an_overflowing_run_is_invalid_and_recorded_as_failed(tmp_path, capsys):
+    # 1e308 s overflows the step count (an OverflowError or a ConfigError, whichever the
+    # scenario config raises): the dry run lists it as invalid, the sweep records it as failed
+    text = 'base = "paper"\nseed = 1\n[set]\ntimestep = 0.002\n[axes]\nduration = [1.0, 1e308]\n'
+    path = write(tmp_path, text)
+    sweep = sw.load_sweep(path)
+    bad, good = sorted(sweep.runs(), key=lambda r: -r.params["duration"])
+    assert cli_main(["sweep", str(path), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "valid: 1 of 2 runs" in out and f"invalid {bad.id}: " in out
+    command = [sys.executable, "-m", "mjswarm", "sweep", str(path), "--workers", "2", "--quiet"]
+    result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in result.stderr
+    assert "2 runs, 0 already done, 2 run now (1 failed)" in result.stdout, result.stderr
+    assert result.returncode == 1  # a failure remains
+    rows = rows_by_id(tmp_path / "study.sqlite")
+    assert rows[good.id]["status"] == "ok"
+    assert rows[bad.id]["status"] == "failed"
+    assert "\n" not in rows[bad.id]["error"] and "Error: " in rows[bad.id]["error"]
+    assert "duration" in rows[bad.id]["error"] or "infinity" in rows[bad.id]["error"]
+
+
+def test_a_failed_result_never_replaces_an_ok_row(tmp_path):
+    sweep = sw.load_sweep(write(tmp_path, SWEEP_OK))
+    run = sweep.runs()[0]
+    db_path = tmp_path / "x.sqlite"
+    with sw.SweepDB(db_path, sweep) as db:
+        db.record(run, {"status": "failed", "error": "first try"}, 1)
+        assert sw.read_rows(db_path)[0]["error"] == "first try"
+        db.record(run, {"status": "ok", "max_speed": 2.5}, 2)  # a retry replaces a failure
+        db.record(run, {"status": "failed", "error": "later failure"}, 3)
+        db.record(run, {"status": "ok", "max_speed": 3.0}, 4)  # ok replaces ok
+    (row,) = sw.read_rows(db_path)
+    assert (row["status"], row["error"], row["max_speed"], row["attempts"]) == ("ok", None, 3.0, 4)
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_the_owner_row_refuses_a_live_holder_and_takes_over_a_stale_one(tmp_path):
+    import socket
+
+    sweep = sw.load_sweep(write(tmp_path, SWEEP_OK))
+    db_path = tmp_path / "x.sqlite"
+    here = socket.gethostname()
+    now = time.time()
+    cases = [  # (pid, host, heartbeat age [s], refused)
+        (os.getpid(), here, 0.0, True),  # alive here (another sweep in this process)
+        (1, "elsewhere.example", 0.0, True),  # another machine, fresh heartbeat
+        (_dead_pid(), here, 0.0, False),  # dead here
+        (os.getpid(), here, 2 * sw.db.STALE_AFTER, False),  # no heartbeat: gone (or pid reused)
+        (1, "elsewhere.example", 2 * sw.db.STALE_AFTER, False),
+    ]
+    with sw.SweepDB(db_path, sweep) as db:
+        for pid, host, age, refused in cases:
+            db.conn.execute(
+                "INSERT OR REPLACE INTO owner VALUES (1, 'theirs', ?, ?, '2024-01-01', ?)",
+                (pid, host, now - age),
+            )
+            if refused:
+                with pytest.raises(ConfigError) as err:
+                    with db.claim():
+                        pass
+                assert f"pid {pid} on {host}" in str(err.value)
+                assert str(db_path) in str(err.value) and "\n" not in str(err.value)
+            else:
+                with db.claim():
+                    (owner,) = db.conn.execute("SELECT pid, host FROM owner")
+                    assert owner == (os.getpid(), here)
+                assert db.conn.execute("SELECT * FROM owner").fetchall() == []  # released
+
+
+def test_a_second_writer_fails_fast_naming_the_holder(tmp_path):
+    text = SHORT.replace("duration = 1.0", "duration = 3.0").format(
+        top="", body='[axes]\n"controller.kind" = ["pid", "smc"]\n'
+    ) + POSITIONS.format(count=2)
+    path = write(tmp_path, text)
+    db = tmp_path / "two.sqlite"
+    command = [sys.executable, "-m", "mjswarm", "sweep", str(path), "--db", str(db)]
+    command += ["--workers", "1", "--quiet"]
+    procs = []
+    try:
+        for _ in range(2):
+            procs.append(subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE))
+            time.sleep(0.5)
+        outputs = [p.communicate(timeout=180) for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+    results = [
+        (p.pid, p.returncode, out.decode(), err.decode())
+        for p, (out, err) in zip(procs, outputs, strict=True)
+    ]
+    winners = [r for r in results if r[1] == 0]
+    losers = [r for r in results if r[1] == 2]
+    assert len(winners) == 1 and len(losers) == 1, results
+    assert "4 runs, 0 already done, 4 run now (0 failed)" in winners[0][2]
+    line = one_error_line(losers[0][3], str(db), "being written by another mjswarm sweep")
+    assert f"pid {winners[0][0]} on " in line
+    rows = sw.read_rows(db)
+    assert sorted(r["id"] for r in rows) == sorted(r.id for r in sw.load_sweep(path).runs())
+    assert all(r["status"] == "ok" and r["attempts"] == 1 for r in rows)
+    assert len({r["worker"] for r in rows}) == 1  # every run by the winner's one worker
+    assert integrity(db) == "ok"
+    conn = sqlite3.connect(db)
+    try:
+        assert conn.execute("SELECT count(*) FROM owner").fetchone()[0] == 0  # released
+    finally:
+        conn.close()
+
+
+def test_a_rerun_with_failed_rows_says_so(tmp_path, capsys):
+    sweep = sw.load_sweep(write(tmp_path, SWEEP_OK))
+    db_path = sw.default_db_path(sweep)
+    first, second = sweep.runs()
+    with sw.SweepDB(db_path, sweep) as db:
+        db.record(first, {"status": "failed", "error": "boom"}, 1)
+        db.record(second, {"status": "ok"}, 1)
+    stats = sw.run_sweep(sweep, progress=False)
+    assert (stats.skipped, stats.skipped_failed, stats.done, stats.failed) == (2, 1, 0, 0)
+    assert stats.failed_total == 1
+    line = stats.describe(sweep.name, db_path)
+    assert "2 runs, 2 already done (1 of them failed), 0 run now (0 failed)" in line
+    assert "--retry-failed" in stats.failure_hint()
+    assert sw.SweepStats(total=2, skipped=2).failure_hint() is None
+
+
+def test_the_sweep_command_exits_1_while_failures_remain(tmp_path, capsys):
+    sweep = sw.load_sweep(write(tmp_path, SWEEP_OK))
+    with sw.SweepDB(sw.default_db_path(sweep), sweep) as db:
+        for run in sweep.runs():
+            db.record(run, {"status": "failed", "error": "boom"}, 1)
+    assert cli_main(["sweep", str(sweep.path), "--quiet"]) == 1
+    captured = capsys.readouterr()
+    assert "2 already done (2 of them failed), 0 run now (0 failed)" in captured.out
+    assert "Traceback" not in captured.err
+    assert "2 of 2 runs failed" in captured.err and "--retry-failed" in captured.err

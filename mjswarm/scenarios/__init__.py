@@ -32,12 +32,21 @@ def scenario_dict(name_or_path: str) -> dict:
     """The raw TOML dict of a bundled scenario name or a ``.toml`` path."""
     if name_or_path in bundled():
         return load_toml(str(resources.files("mjswarm.scenarios").joinpath(name_or_path + ".toml")))
-    if name_or_path.endswith(".toml") or Path(name_or_path).exists():
-        return load_toml(name_or_path)
+    if "\0" in name_or_path:
+        raise ConfigError(f"scenario file {name_or_path!r} cannot be read: its name has a NUL")
+    if name_or_path.endswith(".toml") or _exists(name_or_path):
+        return load_toml(name_or_path)  # a directory or an unreadable file: a ConfigError there
     names = ", ".join(repr(n) for n in bundled())
     raise ConfigError(
         f"scenario {name_or_path!r} is neither a bundled scenario ({names}) nor a .toml file"
     )
+
+
+def _exists(path: str) -> bool:
+    try:
+        return Path(path).exists()
+    except OSError:  # e.g. a name too long for the file system: not a file we can read
+        return False
 
 
 def load_scenario(name_or_path: str = "paper", overrides: list[str] | None = None) -> Scenario:

@@ -21,6 +21,18 @@ A scenario file looks like (every section and key is optional; defaults are the 
     kind = "elkilany2020"
     [controller]
     kind = "pid"
+
+Bounds (checked when the tree is built, each message naming the key and its range):
+
+- ``duration`` in (0, 1e6] s, ``timestep`` in [1e-6, 1] s, at most 1e8 steps (``MAX_STEPS``);
+- ``seed`` an integer in [0, 2**63 - 1];
+- 1 to 100000 robots (``MAX_ROBOTS``), at most 10000 obstacles (``MAX_OBSTACLES``);
+- every position (robots, target, obstacles) within |x|, |y| <= 1e6 m (``MAX_POSITION``);
+- the distances and times of ``target``, ``obstacles`` and ``formation`` in (0, 1e6].
+
+The parameters of the field and controller kinds (and of the plant) are validated by their own
+dataclasses: finite, and positive where the physics needs it. A huge gain is not refused: it is
+a run that diverges, reported as such.
 """
 
 from __future__ import annotations
@@ -34,7 +46,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mjswarm.checks import ConfigError, number, point
+import numpy as np
+
+from mjswarm.checks import ConfigError, integer, number, point, show
 from mjswarm.robot import kinds
 from mjswarm.robot.controllers import PID
 from mjswarm.robot.fields import Elkilany2020
@@ -56,6 +70,21 @@ __all__ = [
     "set_values",
 ]
 
+MAX_DURATION = 1e6  # [s] ~ 11.6 days of simulated time
+MIN_TIMESTEP, MAX_TIMESTEP = 1e-6, 1.0  # [s]
+MAX_STEPS = 100_000_000  # physics steps of one run (duration / timestep)
+MAX_ROBOTS = 100_000
+MAX_OBSTACLES = 10_000
+MAX_POSITION = 1e6  # [m] bound on |x| and |y| of every position
+MAX_DISTANCE = 1e6  # [m] (and [s] for formation.gathering_window) bound of lengths and times
+MAX_SEED = 2**63 - 1  # a seed fits a signed 64-bit integer (SQLite, NumPy)
+
+
+def _length(key: str, value: Any) -> float:
+    """A positive length [m] (or time [s]) up to :data:`MAX_DISTANCE`."""
+    number(key, value, low=0.0)  # the plain "> 0" message for a non-positive value
+    return number(key, value, low=0.0, high=MAX_DISTANCE)
+
 
 @dataclass(frozen=True)
 class Robots:
@@ -68,9 +97,16 @@ class Robots:
     def __post_init__(self) -> None:
         if not isinstance(self.initial, list | tuple) or len(self.initial) < 1:
             raise ConfigError(
-                f"robots.initial must list at least 1 robot position [x, y], got {self.initial!r}"
+                "robots.initial must list at least 1 robot position [x, y], "
+                f"got {show(self.initial)}"
             )
-        pts = tuple(point(f"robots.initial[{i}]", p) for i, p in enumerate(self.initial))
+        if len(self.initial) > MAX_ROBOTS:
+            raise ConfigError(
+                f"robots.initial must list at most {MAX_ROBOTS} robots, got {len(self.initial)}"
+            )
+        pts = tuple(
+            point(f"robots.initial[{i}]", p, bound=MAX_POSITION) for i, p in enumerate(self.initial)
+        )
         object.__setattr__(self, "initial", pts)
 
 
@@ -80,8 +116,9 @@ class Target:
     deploy_distance: float = 2.88  # [m] distance at which deployment starts
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "position", point("target.position", self.position))
-        number("target.deploy_distance", self.deploy_distance, low=0.0)
+        position = point("target.position", self.position, bound=MAX_POSITION)
+        object.__setattr__(self, "position", position)
+        _length("target.deploy_distance", self.deploy_distance)
 
 
 @dataclass(frozen=True)
@@ -90,8 +127,9 @@ class Obstacle:
     radius: float = 0.1  # [m] radius of the physical post (collisions)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "position", point("obstacles[].position", self.position))
-        number("obstacles[].radius", self.radius, low=0.0)
+        position = point("obstacles[].position", self.position, bound=MAX_POSITION)
+        object.__setattr__(self, "position", position)
+        _length("obstacles[].radius", self.radius)
 
 
 @dataclass(frozen=True)
@@ -102,10 +140,8 @@ class Formation:
     settle_band: float = 0.02  # relative band for the end of deployment
 
     def __post_init__(self) -> None:
-        number("formation.desired_distance", self.desired_distance, low=0.0)
-        number("formation.gathering_tolerance", self.gathering_tolerance, low=0.0)
-        number("formation.gathering_window", self.gathering_window, low=0.0)
-        number("formation.settle_band", self.settle_band, low=0.0)
+        for key in ("desired_distance", "gathering_tolerance", "gathering_window", "settle_band"):
+            _length(f"formation.{key}", getattr(self, key))
 
 
 @dataclass(frozen=True)
@@ -129,20 +165,30 @@ class Scenario:
     controller: Any = dataclasses.field(default_factory=PID)  # a registered controller kind
 
     def __post_init__(self) -> None:
-        number("duration", self.duration, low=0.0)
-        number("timestep", self.timestep, low=0.0)
+        number("duration", self.duration, low=0.0, high=MAX_DURATION)
+        number("timestep", self.timestep, low=0.0)  # the plain "> 0" message for 0
+        number("timestep", self.timestep, low=MIN_TIMESTEP, strict=False, high=MAX_TIMESTEP)
         n_steps = self.duration / self.timestep
+        if n_steps > MAX_STEPS:
+            raise ConfigError(
+                f"duration / timestep must be at most {MAX_STEPS:.0e} steps, got "
+                f"duration={self.duration!r} and timestep={self.timestep!r} ({n_steps:.3g} steps)"
+            )
         if abs(n_steps - round(n_steps)) > 1e-6 * max(1.0, n_steps):
             raise ConfigError(
                 f"timestep must divide duration into whole steps, got duration={self.duration!r} "
                 f"and timestep={self.timestep!r} ({n_steps:.4f} steps)"
             )
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
-            raise ConfigError(f"seed must be an integer, got {self.seed!r}")
+        integer("seed", self.seed, low=0, high=MAX_SEED)
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        if len(self.obstacles) > MAX_OBSTACLES:
+            raise ConfigError(
+                f"obstacles must list at most {MAX_OBSTACLES}, got {len(self.obstacles)}"
+            )
         for family in kinds.FAMILIES:  # the kinds validated themselves when they were built
             kinds.of(getattr(self, family))
         _check_geometry(self)
+        _check_speed_limit(self)
 
     @property
     def n_robots(self) -> int:
@@ -153,27 +199,71 @@ class Scenario:
         return round(self.duration / self.timestep)
 
 
+def _first_overlap(pts: tuple[tuple[float, float], ...], min_d: float) -> tuple[int, int] | None:
+    """The first pair ``(i, j)``, ``i < j``, of points closer than ``min_d``, in the order of
+    the nested loop over ``i`` then ``j``, or ``None``.
+
+    Points are binned in square cells of side ``min_d``, so only the 3 x 3 cells around a point
+    are compared with it: a near-linear check even for :data:`MAX_ROBOTS` robots.
+    """
+    if min_d <= 0 or len(pts) < 2:
+        return None
+    side = max(min_d, 1e-280)  # larger cells are still correct; x / side must stay finite
+    cells: dict[tuple[int, int], list[int]] = {}
+    for i, (x, y) in enumerate(pts):
+        cells.setdefault((math.floor(x / side), math.floor(y / side)), []).append(i)
+    for i, (x, y) in enumerate(pts):
+        cx, cy = math.floor(x / side), math.floor(y / side)
+        near = [
+            j
+            for dx in (-1, 0, 1)
+            for dy in (-1, 0, 1)
+            for j in cells.get((cx + dx, cy + dy), ())
+            if j > i and math.dist(pts[i], pts[j]) < min_d
+        ]
+        if near:
+            return i, min(near)
+    return None
+
+
+def _check_speed_limit(s: Scenario) -> None:
+    """The drive's speed limit holds only while one Euler step of the friction cannot overshoot:
+    ``v (1 - dt c |v| / m)`` stays within ``max_speed`` for every ``|v| <= max_speed`` exactly
+    when ``timestep * friction * max_speed / mass <= 2``. A lighter robot (or a longer step)
+    makes the explicit friction step unstable: refuse it, naming the keys."""
+    p = s.plant
+    stiffness = s.timestep * p.friction * p.max_speed / p.mass
+    if p.speed_limit and stiffness > 2.0:
+        raise ConfigError(
+            f"timestep * plant.friction * plant.max_speed / plant.mass = {stiffness:.3g} must be "
+            f"<= 2 (the explicit friction step would overshoot the speed limit): raise plant.mass "
+            f"to at least {s.timestep * p.friction * p.max_speed / 2:.3g} kg or shorten timestep"
+        )
+
+
 def _check_geometry(s: Scenario) -> None:
     """Reject layouts that cannot be simulated: robots overlapping each other or an obstacle's
     post, the target inside an obstacle's repulsive region."""
     r = s.plant.radius
     pts = s.robots.initial
-    for i in range(len(pts)):
-        for j in range(i + 1, len(pts)):
-            d = math.dist(pts[i], pts[j])
-            if d < 2 * r:
-                raise ConfigError(
-                    f"robots.initial[{i}] and robots.initial[{j}] overlap: {pts[i]} and {pts[j]} "
-                    f"are {d:.3g} m apart, robots need at least 2 * plant.radius = {2 * r:g} m"
-                )
+    pair = _first_overlap(pts, 2 * r)
+    if pair is not None:
+        i, j = pair
+        d = math.dist(pts[i], pts[j])
+        raise ConfigError(
+            f"robots.initial[{i}] and robots.initial[{j}] overlap: {pts[i]} and {pts[j]} "
+            f"are {d:.3g} m apart, robots need at least 2 * plant.radius = {2 * r:g} m"
+        )
+    xy = np.array(pts)  # (N, 2) [m]
     for j, ob in enumerate(s.obstacles):
-        for i, p in enumerate(pts):
-            d = math.dist(p, ob.position)
-            if d < r + ob.radius:
-                raise ConfigError(
-                    f"robots.initial[{i}] = {p} starts inside obstacles[{j}] at {ob.position}: "
-                    f"{d:.3g} m apart, at least {r + ob.radius:g} m is needed"
-                )
+        inside = np.flatnonzero(np.hypot(*(xy - ob.position).T) < r + ob.radius)
+        if inside.size:
+            i = int(inside[0])
+            p, d = pts[i], math.dist(pts[i], ob.position)
+            raise ConfigError(
+                f"robots.initial[{i}] = {p} starts inside obstacles[{j}] at {ob.position}: "
+                f"{d:.3g} m apart, at least {r + ob.radius:g} m is needed"
+            )
         d = math.dist(s.target.position, ob.position)
         if d < s.field.d_lim_obstacle:
             raise ConfigError(
@@ -196,7 +286,7 @@ _SECTIONS = {
 
 def _build(cls: type, table: Any, prefix: str) -> Any:
     if not isinstance(table, dict):
-        raise ConfigError(f"{prefix} must be a table, got {table!r}")
+        raise ConfigError(f"{prefix} must be a table, got {show(table)}")
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     kwargs = {}
@@ -204,7 +294,7 @@ def _build(cls: type, table: Any, prefix: str) -> Any:
         where = f"{prefix}.{key}" if prefix else key
         if key not in names:
             allowed = ", ".join(sorted(names))
-            raise ConfigError(f"unknown key {where!r}; allowed here: {allowed}")
+            raise ConfigError(f"unknown key {show(where)}; allowed here: {allowed}")
         kwargs[key] = _coerce(where, hints[key], value)
     return cls(**kwargs)
 
@@ -213,7 +303,7 @@ def _build_kind(family: str, table: Any) -> Any:
     """A ``[field]`` or ``[controller]`` table as the parameters of the kind it names (the
     default kind when it names none)."""
     if not isinstance(table, dict):
-        raise ConfigError(f"{family} must be a table, got {table!r}")
+        raise ConfigError(f"{family} must be a table, got {show(table)}")
     default = DEFAULT_KINDS[family]
     return _build(kinds.get(family, table.get("kind", default)).params, table, family)
 
@@ -223,19 +313,22 @@ def _coerce(where: str, hint: Any, value: Any) -> Any:
     origin = typing.get_origin(hint)
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{where} must be a number, got {value!r}")
-        return float(value)
+            raise ConfigError(f"{where} must be a number, got {show(value)}")
+        try:
+            return float(value)
+        except OverflowError:  # an integer beyond 1.8e308: the dataclass names the range
+            return value
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where} must be an integer, got {value!r}")
+            raise ConfigError(f"{where} must be an integer, got {show(value)}")
         return value
     if hint is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{where} must be true or false, got {value!r}")
+            raise ConfigError(f"{where} must be true or false, got {show(value)}")
         return value
     if hint is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{where} must be a string, got {value!r}")
+            raise ConfigError(f"{where} must be a string, got {show(value)}")
         return value
     if origin is tuple or origin is types.UnionType:
         return value  # points and lists are checked by the dataclass itself
@@ -244,19 +337,23 @@ def _coerce(where: str, hint: Any, value: Any) -> Any:
 
 def scenario_from_dict(data: dict[str, Any]) -> Scenario:
     """Build a :class:`Scenario` from a TOML-like dict, strictly."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"a scenario must be a table, got {show(data)}")
     kwargs: dict[str, Any] = {}
     top = {f.name for f in dataclasses.fields(Scenario)}
     hints = typing.get_type_hints(Scenario)
     for key, value in data.items():
         if key not in top:
-            raise ConfigError(f"unknown key {key!r}; allowed: {', '.join(sorted(top))}")
+            raise ConfigError(f"unknown key {show(key)}; allowed: {', '.join(sorted(top))}")
         if key in _SECTIONS:
             kwargs[key] = _build(_SECTIONS[key], value, key)
         elif key in kinds.FAMILIES:
             kwargs[key] = _build_kind(key, value)
         elif key == "obstacles":
             if not isinstance(value, list):
-                raise ConfigError(f"obstacles must be an array of tables, got {value!r}")
+                raise ConfigError(f"obstacles must be an array of tables, got {show(value)}")
+            if len(value) > MAX_OBSTACLES:
+                raise ConfigError(f"obstacles must list at most {MAX_OBSTACLES}, got {len(value)}")
             kwargs[key] = tuple(
                 _build(Obstacle, ob, f"obstacles[{j}]") for j, ob in enumerate(value)
             )
@@ -283,12 +380,17 @@ def parse_override(text: str) -> tuple[str, Any]:
     """Parse ``key.sub=value``; the value is read as TOML (``8``, ``"smc"``, ``[1, 2]``) and
     falls back to a bare string (``controller.kind=smc``)."""
     if "=" not in text:
-        raise ConfigError(f"override {text!r} must look like section.key=value")
+        raise ConfigError(f"override {show(text)} must look like section.key=value")
     key, raw = (part.strip() for part in text.split("=", 1))
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    except RecursionError:
+        raise ConfigError(f"override {show(key)}: the value is nested too deeply") from None
+    except ValueError as e:  # an integer of more than 4300 digits
+        raise ConfigError(f"override {show(key)}: cannot read {show(raw)}: {e}") from None
+    _check_depth(f"override {show(key)}", value)
     if raw in ("inf", "+inf"):
         value = math.inf
     return key, value
@@ -312,7 +414,7 @@ def set_values(data: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
         for part in parts[:-1]:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise ConfigError(f"override {key!r}: {part!r} is not a section")
+                raise ConfigError(f"override {show(key)}: {show(part)} is not a section")
         if parts[-1] == "kind" and node.get("kind", value) != value:
             node.clear()
         node[parts[-1]] = copy.deepcopy(value)
@@ -324,12 +426,49 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
     return set_values(data, dict(parse_override(text) for text in overrides))
 
 
+MAX_DEPTH = 32  # nesting of lists and tables in a value; the schema needs at most 3
+
+
+def _check_depth(where: str, value: Any) -> None:
+    """Refuse values nested deeper than :data:`MAX_DEPTH` (they would exhaust the stack of the
+    copies and checks that follow, and no key takes them)."""
+    stack = [(value, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise ConfigError(f"{where}: the value is nested more than {MAX_DEPTH} levels deep")
+        if isinstance(node, dict):
+            stack.extend((v, depth + 1) for v in node.values())
+        elif isinstance(node, list | tuple):
+            stack.extend((v, depth + 1) for v in node)
+
+
 def load_toml(path: str | Path) -> dict[str, Any]:
+    """The TOML file at ``path`` as a dict; every way it cannot be read is a one-line
+    :class:`ConfigError` naming the file (missing, a directory, not readable, not UTF-8, not
+    TOML, nested too deeply)."""
     path = Path(path)
+    name = f"scenario file {str(path)!r}"
     try:
         with path.open("rb") as f:
-            return tomllib.load(f)
+            data = tomllib.load(f)
     except FileNotFoundError:
-        raise ConfigError(f"scenario file {str(path)!r} does not exist") from None
+        raise ConfigError(f"{name} does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{name} is a directory, not a TOML file") from None
+    except PermissionError:
+        raise ConfigError(f"{name} cannot be read: permission denied") from None
+    except OSError as e:
+        raise ConfigError(f"{name} cannot be read: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise ConfigError(
+            f"{name} is not UTF-8 text (byte {e.object[e.start]:#04x} at offset {e.start})"
+        ) from None
     except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"scenario file {str(path)!r} is not valid TOML: {e}") from None
+        raise ConfigError(f"{name} is not valid TOML: {e}") from None
+    except RecursionError:
+        raise ConfigError(f"{name} is not valid TOML: nested too deeply") from None
+    except ValueError as e:  # an integer of more than 4300 digits
+        raise ConfigError(f"{name} is not valid TOML: {e}") from None
+    _check_depth(name, data)
+    return data

@@ -22,6 +22,17 @@ from collections.abc import Callable, Iterator
 import mujoco
 
 _cond = threading.Condition()
+MUJOCO_WARNINGS: list[str] = []  # MuJoCo's warning texts while the slot is held (newest last)
+
+
+def _collect_warning(text: str) -> None:
+    """MuJoCo's warning handler while a run holds the slot: keep the text (the simulation
+    reports the ones that matter after each chunk) instead of printing it and writing
+    ``MUJOCO_LOG.TXT`` into the working directory."""
+    if len(MUJOCO_WARNINGS) < 100:
+        MUJOCO_WARNINGS.append(str(text).strip())
+
+
 _slot: dict = {"mode": None, "users": 0, "key": None, "previous": None, "owner": None}
 
 
@@ -32,10 +43,12 @@ def _key(*callbacks) -> tuple:
 
 
 def _take(mode: str, control, passive) -> None:
+    previous = (mujoco.get_mjcb_control(), mujoco.get_mjcb_passive(), mujoco.get_mju_user_warning())
     _slot.update(mode=mode, users=1, key=_key(control, passive), owner=threading.get_ident(),
-                 previous=(mujoco.get_mjcb_control(), mujoco.get_mjcb_passive()))  # fmt: skip
+                 previous=previous)  # fmt: skip
     mujoco.set_mjcb_control(control)
     mujoco.set_mjcb_passive(passive)
+    mujoco.set_mju_user_warning(_collect_warning)
 
 
 @contextlib.contextmanager
@@ -86,6 +99,7 @@ def installed_callbacks(
                 _slot.update(mode=None, key=None, previous=None, owner=None)
                 mujoco.set_mjcb_control(previous[0])
                 mujoco.set_mjcb_passive(previous[1])
+                mujoco.set_mju_user_warning(previous[2])
                 _cond.notify_all()
 
 

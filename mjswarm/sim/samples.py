@@ -80,9 +80,12 @@ def divergence_message(t: float, pos: np.ndarray, vel: np.ndarray, u: np.ndarray
     bad = ~np.isfinite(pos).all(axis=1) | ~np.isfinite(vel).all(axis=1) | (size > 1e3)
     bad |= ~np.isfinite(u).all(axis=1)
     i = int(np.argmax(bad)) if bad.any() else int(np.argmax(np.abs(vel).max(axis=1)))
+    state_ok = np.isfinite(pos[i]).all() and np.isfinite(vel[i]).all()
+    force = f" got the non-finite force {u[i].tolist()} N" if state_ok and not (
+        np.isfinite(u[i]).all()) else ""  # fmt: skip
     return (
         f"run diverged at t = {t:.3f} s: robot {i} is at {pos[i].tolist()} m moving at "
-        f"{vel[i].tolist()} m/s{why}"
+        f"{vel[i].tolist()} m/s{force}{why}"
     )
 
 

@@ -25,6 +25,7 @@ kept). Callbacks are process-global: they are installed only around a run and re
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
@@ -35,7 +36,7 @@ from mjswarm.robot import law as robot_law
 from mjswarm.robot.controllers.common import SpeedController
 from mjswarm.robot.plant import Plant, drive_force, friction_force
 from mjswarm.sim import engine, samples
-from mjswarm.sim.callbacks import installed_callbacks
+from mjswarm.sim.callbacks import MUJOCO_WARNINGS, installed_callbacks
 from mjswarm.sim.model import initial_data
 from mjswarm.sim.trajectory import SimulationError, Trajectory
 
@@ -136,7 +137,9 @@ class PythonWorld:
         new = d.time != self.state_time
         if new:  # a new physics step: commit the last step's state
             self.state, self.state_time = self.pending, d.time
-        self.u, self.pending, self.v_ref = self.law.control(self.state, d.time, pos, vel, self.dt)
+        with np.errstate(all="ignore"):  # IEEE semantics; non-finite results are caught per chunk
+            self.u, self.pending, self.v_ref = self.law.control(self.state, d.time, pos, vel,
+                                                                 self.dt)  # fmt: skip
         d.ctrl[:] = self.u.ravel()
         if new:
             if self.sample % self.every == 0:
@@ -147,7 +150,8 @@ class PythonWorld:
 
     def passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         if not self.stopped:
-            d.qfrc_passive[:] += self.law.friction(d.qvel.reshape(self.n, 2)).ravel()
+            with np.errstate(all="ignore"):
+                d.qfrc_passive[:] += self.law.friction(d.qvel.reshape(self.n, 2)).ravel()
 
     def callbacks(self):
         return self.control, self.passive
@@ -243,6 +247,7 @@ class Simulation:
         Raises:
             SimulationError: a robot's state became non-finite or left the arena, or the law
                 computed a non-finite force; ``partial`` holds the samples up to then.
+            KeyboardInterrupt: Ctrl-C; its ``partial`` holds the samples recorded so far.
         """
         n, total = self.n_robots, self.n_samples
         steps = np.arange(0, self.n_steps + 1, self.record_every)
@@ -252,10 +257,14 @@ class Simulation:
         traj = Trajectory(t, *(np.empty((total, n, 2)) for _ in range(4)))
         self._filled, self._flushed, self._touching = 0, 0, set()
         self._warnings = self.data.warning.number[list(samples.BAD_STATE)].copy()
-        if not install_callbacks:
-            return self._steps(traj)
-        with installed_callbacks(*self.world.callbacks(), shared=self.compiled):
-            return self._steps(traj)
+        try:
+            if not install_callbacks:
+                return self._steps(traj)
+            with installed_callbacks(*self.world.callbacks(), shared=self.compiled):
+                return self._steps(traj)
+        except KeyboardInterrupt as e:  # Ctrl-C lands between chunks: keep what was recorded
+            e.partial = traj.head(self._filled)
+            raise
 
     def _steps(self, traj: Trajectory) -> Trajectory:
         m, d, total = self.model, self.data, len(traj)
@@ -308,6 +317,10 @@ class Simulation:
 
     def _check(self, traj: Trajectory, rows, bad: int | None) -> None:
         warned = samples.warned(self.data, self._warnings)
+        texts = list(dict.fromkeys(MUJOCO_WARNINGS))
+        MUJOCO_WARNINGS.clear()
+        if texts and bad is None and not warned:  # not a failure: say it once, on one line
+            print(f"mjswarm: warning: MuJoCo: {'; '.join(texts)}", file=sys.stderr)
         status = self.world.status()
         if bad is None and not warned and not status:
             return

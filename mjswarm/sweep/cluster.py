@@ -1,9 +1,14 @@
 """The runs of a sweep as tasks on an existing Dask distributed cluster
 (``mjswarm sweep FILE --scheduler tcp://HOST:8786``). Start it with::
 
-    dask scheduler                                    # on HOST, listens on tcp://HOST:8786
-    dask worker tcp://HOST:8786 --nthreads 2               # on every machine, threads = cores
+    dask scheduler --host HOST                        # HOST: a private address, listens on :8786
+    dask worker tcp://HOST:8786 --host WORKER --nthreads 2  # on every machine, threads = cores
     mjswarm sweep study.toml --scheduler tcp://HOST:8786
+
+A scheduler runs any code its clients send: bind it to a private interface (or 127.0.0.1), and
+on shared networks use Dask's TLS (``tls://`` addresses; this client reads its CA and
+certificate from Dask's ``distributed.comm.tls`` configuration, see the README). This module
+only connects; it listens on nothing.
 
 Every worker needs mjswarm installed. A worker may run several worlds at once on its threads: the
 compiled callbacks are reentrant and shared by the worlds of a process
@@ -57,6 +62,12 @@ def run_dask(
         client = Client(address, timeout="30s")
     except (OSError, TimeoutError) as e:
         raise ValueError(f"cannot reach the Dask scheduler {address!r}: {one_line(e)}") from None
+    except TypeError as e:  # distributed's way of saying a tls:// address has no TLS settings
+        raise ValueError(
+            f"cannot reach the Dask scheduler {address!r}: {one_line(e)}; a tls:// scheduler needs "
+            "Dask's TLS settings (DASK_DISTRIBUTED__COMM__TLS__CA_FILE, ..._CLIENT__CERT, "
+            "..._CLIENT__KEY; see the README's Sweeps section)"
+        ) from None
     futures: dict[Any, Run] = {}
     try:
         _check_workers(client, address)

@@ -5,7 +5,9 @@ Local: one worker process per core (``--workers N``), started with the "spawn" c
 thread each (MuJoCo callbacks are one global slot per process). The parent hands out one run at a
 time, so when a worker dies (killed, segfault) the parent knows which run it was: the run is
 retried once in a new worker and then recorded as failed ("worker died ..."). The parent is the
-only writer of the database; SIGTERM and Ctrl-C stop the sweep between two committed rows.
+only writer of the database, and holds its owner row for the sweep (:meth:`SweepDB.claim`), so a
+second sweep command on the same database fails at once; SIGTERM and Ctrl-C stop the sweep between
+two committed rows.
 """
 
 from __future__ import annotations
@@ -21,7 +23,6 @@ from multiprocessing import connection
 from pathlib import Path
 from typing import Any
 
-from mjswarm.checks import ConfigError
 from mjswarm.environ import environ
 from mjswarm.sweep.cluster import run_dask
 from mjswarm.sweep.db import SweepDB, default_db_path
@@ -55,11 +56,36 @@ class SweepStats:
     skipped: int  # already in the database
     done: int = 0  # recorded in this session
     failed: int = 0  # of which failed
+    skipped_failed: int = 0  # of the skipped runs, those recorded as failed (not retried)
     elapsed: float = 0.0  # [s] from the first run handed out (workers started) to the last row
 
     @property
     def runs_per_s(self) -> float:
         return self.done / self.elapsed if self.elapsed > 0 else 0.0
+
+    @property
+    def failed_total(self) -> int:
+        """Runs of the sweep whose row says failed after this session."""
+        return self.skipped_failed + self.failed
+
+    def describe(self, name: str, db_path: str | Path) -> str:
+        """The one-line outcome the sweep command prints."""
+        done = f"{self.skipped} already done"
+        if self.skipped_failed:
+            done += f" ({self.skipped_failed} of them failed)"
+        return (
+            f"sweep {name}: {self.total} runs, {done}, {self.done} run now ({self.failed} failed), "
+            f"{self.runs_per_s:.2f} runs/s; results in {db_path}"
+        )
+
+    def failure_hint(self) -> str | None:
+        """A line for the failed runs that remain (``None`` without any)."""
+        if not self.failed_total:
+            return None
+        return (
+            f"{self.failed_total} of {self.total} runs failed; see their errors with --report, "
+            "and run them again with --retry-failed"
+        )
 
 
 def default_workers() -> int:
@@ -102,18 +128,20 @@ def run_sweep(
         raise ValueError(f"retries must be >= 0, got {retries}")
     runs = sweep.runs()
     path = Path(db_path) if db_path is not None else default_db_path(sweep)
-    with SweepDB(path, sweep) as db, _sigterm_raises():
+    with SweepDB(path, sweep) as db, db.claim(), _sigterm_raises():
         status = db.statuses()
         todo = [
             r for r in runs if r.id not in status or (retry_failed and status[r.id] == "failed")
         ]
-        stats = SweepStats(total=len(runs), skipped=len(runs) - len(todo))
+        todo_ids = {r.id for r in todo}
+        prior_failed = sum(1 for r in runs if status.get(r.id) == "failed" and r.id not in todo_ids)
+        stats = SweepStats(
+            total=len(runs), skipped=len(runs) - len(todo), skipped_failed=prior_failed
+        )
         if not todo:
             return stats
         if scheduler is None:
             _compile_kernels(sweep, todo)
-        todo_ids = {r.id for r in todo}
-        prior_failed = sum(1 for r in runs if status.get(r.id) == "failed" and r.id not in todo_ids)
         t0 = [time.perf_counter()]
         label = f"sweep {sweep.name} ({len(todo)} of {len(runs)} runs to do)"
         with Progress(label, enabled=progress) as show:
@@ -143,7 +171,8 @@ def run_sweep(
 def _compile_kernels(sweep: Sweep, todo: list[Run]) -> None:
     """Compile (or load from the disk cache) the numba law of every field/controller kind the
     runs use, once, in this process: otherwise each new worker would compile the same kernels at
-    the same time on a cold cache. Invalid runs are left for the workers to report."""
+    the same time on a cold cache. Invalid runs, whatever they raise, are left for the workers to
+    record as failed."""
     from mjswarm.scenarios.config import scenario_from_dict
     from mjswarm.studies.run import default_backend, make_law
 
@@ -153,13 +182,13 @@ def _compile_kernels(sweep: Sweep, todo: list[Run]) -> None:
     for run in todo:
         try:
             scenario = scenario_from_dict(scenario_data(sweep.base_data, run.overrides))
-        except (ConfigError, ValueError):
+            variant = getattr(scenario.field, "variant", None)  # a kind may have variants
+            key = (scenario.field.kind, variant, scenario.controller.kind)
+            if key not in seen:
+                seen.add(key)
+                make_law(scenario)
+        except Exception:  # e.g. OverflowError of duration = 1e308: the worker records it
             continue
-        variant = getattr(scenario.field, "variant", None)  # a kind may have variants
-        key = (scenario.field.kind, variant, scenario.controller.kind)
-        if key not in seen:
-            seen.add(key)
-            make_law(scenario)
 
 
 # --- signals -----------------------------------------------------------------------------------

@@ -2,17 +2,21 @@
 rows per group, their text tables and PNG plots, and the rows exported as CSV or Parquet.
 
 Every file is written through :func:`mjswarm.output.files.atomic_path`, so an interrupted report
-never leaves half a plot or half a table under its final name.
+never leaves half a plot or half a table under its final name. An output path that cannot be
+written (``--out``, ``--export``) is a one-line :class:`~mjswarm.checks.ConfigError` naming it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
-from collections.abc import Iterable
+import os
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
+from mjswarm.checks import ConfigError
 from mjswarm.output.files import atomic_path
 from mjswarm.sweep.db import FIXED_COLUMNS, read_rows
 from mjswarm.sweep.execute import PHASES
@@ -138,7 +142,9 @@ def write_plots(
     (e.g. PID vs SMC), and ``STEM_metrics.png``, box plots of the phase times and final errors."""
     by = list(by)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    check_writable("--out", out, folder=True)
+    with _writing("--out", out):
+        out.mkdir(parents=True, exist_ok=True)
     groups: dict[str, list[dict[str, Any]]] = {}
     for row in rows:
         label = ", ".join(f"{k}={row.get(k)}" for k in by) or "all runs"
@@ -164,9 +170,37 @@ def _figure(size: tuple[float, float]):
 
 
 def _save(fig, path: Path) -> Path:
-    with atomic_path(path) as tmp:
+    with _writing("--out", path), atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     return path
+
+
+@contextlib.contextmanager
+def _writing(option: str, path: Path) -> Iterator[None]:
+    """An :class:`OSError` while writing ``path`` as a one-line error naming the option and path."""
+    try:
+        yield
+    except OSError as e:
+        why = e.strerror or str(e)
+        raise ConfigError(f"{option} {str(path)!r} cannot be written: {why}") from None
+
+
+def check_writable(option: str, path: str | Path, *, folder: bool = False) -> None:
+    """Refuse, before any work, an output path that cannot be written: a parent that is a file,
+    a folder without write permission, a file path that is a folder (or a folder path that is a
+    file when ``folder``)."""
+    path = Path(path)
+    if folder and path.exists() and not path.is_dir():
+        raise ConfigError(f"{option} {str(path)!r} is a file, not a folder")
+    if not folder and path.is_dir():
+        raise ConfigError(f"{option} {str(path)!r} is a folder, not a file")
+    for parent in (path, *path.parents) if folder else path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(f"{option} {str(path)!r}: {str(parent)!r} is not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ConfigError(f"{option} {str(path)!r}: {str(parent)!r} is not writable")
+            return
 
 
 def _plot_gathering(groups: dict[str, list[dict[str, Any]]], path: Path) -> Path:
@@ -223,8 +257,9 @@ def export_rows(rows: list[dict[str, Any]], path: str | Path) -> Path:
     suffix = path.suffix.lower()
     if suffix not in (".csv", ".parquet"):
         raise ValueError(f"--export writes .csv or .parquet files, got {str(path)!r}")
+    check_writable("--export", path)
     columns = list(rows[0]) if rows else list(FIXED_COLUMNS)
-    with atomic_path(path) as tmp:
+    with _writing("--export", path), atomic_path(path) as tmp:
         if suffix == ".csv":
             _write_csv(rows, columns, tmp)
         else:
@@ -280,7 +315,7 @@ def format_dry_run(sweep: Sweep, db_path: Path, *, sample: int = 5, check: bool 
         lines.append(f"  axis  {key}: {len(values)} values: {shown}")
     for spec in sweep.random.values():
         lines.append(f"  random {spec.describe()}, {spec.count} draws")
-    if db_path.is_file():
+    if db_path.exists():
         ids = {r.id for r in runs}
         rows = [r for r in read_rows(db_path) if r["id"] in ids]
         n_failed = sum(r["status"] == "failed" for r in rows)

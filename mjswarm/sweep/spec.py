@@ -230,7 +230,11 @@ def load_sweep(name_or_path: str | Path) -> Sweep:
         names = ", ".join(repr(n) for n in bundled_sweeps())
         raise ConfigError(f"sweep file {str(path)!r} does not exist (bundled sweeps: {names})")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise ConfigError(f"sweep file {str(path)!r} cannot be read: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"sweep file {str(path)!r} is not UTF-8 text: {e.reason}") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"sweep file {str(path)!r} is not valid TOML: {e}") from None
     return sweep_from_dict(data, name=path.stem, path=path)

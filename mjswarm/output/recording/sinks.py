@@ -70,15 +70,9 @@ def _listening(host: str, port: int, timeout: float) -> bool:
 
 
 def _check_rrd_path(rrd: str | os.PathLike) -> Path:
-    path = Path(rrd)
-    if path.is_dir():
-        raise ValueError(f"cannot write recording {str(path)!r}: it is a directory")
-    parent = path.parent
-    if not parent.is_dir():
-        raise ValueError(
-            f"cannot write recording {str(path)!r}: directory {str(parent)!r} does not exist"
-        )
-    return path
+    from mjswarm.output.files import check_output_file
+
+    return check_output_file(rrd, what="recording")  # creates missing folders, as every output
 
 
 def _check_url(url: str) -> tuple[str, str, int]:
