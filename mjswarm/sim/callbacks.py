@@ -25,12 +25,19 @@ _cond = threading.Condition()
 MUJOCO_WARNINGS: list[str] = []  # MuJoCo's warning texts while the slot is held (newest last)
 
 
-def _collect_warning(text: str) -> None:
+def _collector(forward: Callable | None) -> Callable:
     """MuJoCo's warning handler while a run holds the slot: keep the text (the simulation
     reports the ones that matter after each chunk) instead of printing it and writing
-    ``MUJOCO_LOG.TXT`` into the working directory."""
-    if len(MUJOCO_WARNINGS) < 100:
-        MUJOCO_WARNINGS.append(str(text).strip())
+    ``MUJOCO_LOG.TXT`` into the working directory; a handler someone installed before (e.g. a
+    sweep recording a run's warnings) still gets every message."""
+
+    def collect(text: str) -> None:
+        if len(MUJOCO_WARNINGS) < 100:
+            MUJOCO_WARNINGS.append(str(text).strip())
+        if forward is not None:
+            forward(text)
+
+    return collect
 
 
 _slot: dict = {"mode": None, "users": 0, "key": None, "previous": None, "owner": None}
@@ -48,7 +55,7 @@ def _take(mode: str, control, passive) -> None:
                  previous=previous)  # fmt: skip
     mujoco.set_mjcb_control(control)
     mujoco.set_mjcb_passive(passive)
-    mujoco.set_mju_user_warning(_collect_warning)
+    mujoco.set_mju_user_warning(_collector(previous[2]))
 
 
 @contextlib.contextmanager
