@@ -200,6 +200,20 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
         stages.end()
     else:
         stages.begin("skipped (--no-rerun)")
+    _video_stage(opts, results, stages, out)
+
+    stages.begin("report.md, tables.json")
+    tables = build_tables(rows, results)
+    write_json(tables, out / "tables.json")
+    text = format_report(tables, results, opts, figure_paths, time.perf_counter() - stages.start)
+    write_text(text, out / "report.md")
+    stages.end()
+    stages.say(f"wrote {out}/report.md in {time.perf_counter() - stages.start:.0f} s")
+    return tables
+
+
+def _video_stage(opts: PaperOptions, results: dict[str, RunResult], stages, out: Path) -> None:
+    """Stage 5: ``comparison.mp4``, the 2x2 grid of fields x controllers."""
     if opts.video:
         stages.begin(f"comparison.mp4 ({opts.video_width}x{opts.video_height}, {opts.fps} fps, "
                      f"x{opts.speed:g})")  # fmt: skip
@@ -215,15 +229,6 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
         stages.end()
     else:
         stages.begin("skipped (--no-video)")
-
-    stages.begin("report.md, tables.json")
-    tables = build_tables(rows, results)
-    write_json(tables, out / "tables.json")
-    text = format_report(tables, results, opts, figure_paths, time.perf_counter() - stages.start)
-    write_text(text, out / "report.md")
-    stages.end()
-    stages.say(f"wrote {out}/report.md in {time.perf_counter() - stages.start:.0f} s")
-    return tables
 
 
 def write_recording(results: dict[str, RunResult], path: Path) -> None:
