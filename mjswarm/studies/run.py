@@ -1,15 +1,15 @@
 """One swarm run of a scenario: field + controller in the MuJoCo loop, phases, summary.
 
-``run_scenario(scenario)`` compiles the model, runs the closed loop with the online
-:class:`~mjswarm.analysis.phases.PhaseTracker`'s offline twin and returns a :class:`RunResult` whose
-``summary()`` is what ``mjswarm run --json`` prints (seconds and metres; ``None`` for a phase
-that never happened).
+``run_scenario(scenario)`` compiles the model, runs the closed loop, measures the phases on the
+recorded trajectory (:func:`offline_phases`, which equals the online tracker exactly) and returns
+a :class:`RunResult` whose ``summary()`` is what ``mjswarm run --json`` prints (seconds and
+metres; ``None`` for a phase that never happened). :func:`run_many` runs several worlds on threads.
 
-Backends (``backend=`` of :func:`make_simulation` and :func:`run_scenario`): ``"numpy"`` runs the
-field, the controller and the drive limits as NumPy inside the MuJoCo callbacks; ``"numba"``
-runs the same functions compiled into one call per step (:mod:`mjswarm.robot.compiled`; the same
-trajectory within 1e-9 m, several times faster). The default, :func:`default_backend`, is
-``"numba"`` when numba imports and ``"numpy"`` otherwise.
+Backends (``backend=`` of :func:`make_simulation` and :func:`run_scenario`): ``"numba"`` runs the
+on-board loop in the compiled C callbacks of :mod:`mjswarm.sim.engine`; ``"numpy"`` runs the
+kinds' NumPy kernels in Python callbacks, the readable reference (the same trajectory within
+1e-9 m). The default, :func:`default_backend`, is ``"numba"`` when numba imports and both kinds
+have compiled kernels, and ``"numpy"`` otherwise.
 """
 
 from __future__ import annotations

@@ -210,6 +210,13 @@ def render_runs(
             m.close()
 
 
+def _options(width, height, fps, camera, progress, antialias, speed) -> dict:
+    """The checked keyword arguments of :func:`render_runs` (a ValueError names a bad one)."""
+    check_options(width, height, fps, camera)
+    return dict(width=width, height=height, fps=fps, camera=camera, progress=progress,
+                antialias=bool(antialias), speed=check_speed(speed))  # fmt: skip
+
+
 def render_video(
     result: RunResult,
     path: str | os.PathLike,
@@ -247,16 +254,7 @@ def render_video(
             OpenGL backend works.
     """
     path = check_path(path)
-    check_options(width, height, fps, camera)
-    options = dict(
-        width=width,
-        height=height,
-        fps=fps,
-        camera=camera,
-        progress=progress,
-        antialias=bool(antialias),
-        speed=check_speed(speed),
-    )
+    options = _options(width, height, fps, camera, progress, antialias, speed)
     gl.render_with_fallback(render_runs, [(label, result)], path, options)
     return path
 
@@ -291,17 +289,8 @@ def render_comparison(
     for k, item in enumerate(runs):
         if not (isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str)):
             raise ValueError(f"runs[{k}] must be a (label, RunResult) pair, got {item!r:.80}")
-    check_options(width, height, fps, camera)
+    options = _options(width, height, fps, camera, progress, antialias, speed)
     grid_layout(len(runs), width, height)  # tile size check before any work
-    options = dict(
-        width=width,
-        height=height,
-        fps=fps,
-        camera=camera,
-        progress=progress,
-        antialias=bool(antialias),
-        speed=check_speed(speed),
-    )
     gl.render_with_fallback(render_runs, runs, path, options)
     return path
 
