@@ -4,6 +4,7 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from mjswarm.scenarios import layout, load_scenario
@@ -119,3 +120,36 @@ def test_the_speed_limit_holds_for_light_robots_within_the_bound():
     for backend in ("numpy", "numba"):
         vel = run_scenario(s, backend=backend).trajectory.vel
         assert np.linalg.norm(vel, axis=-1).max() <= s.plant.max_speed * (1 + 1e-9)
+
+
+def test_random_starts_are_seeded_spaced_and_inside_the_region():
+    from mjswarm.scenarios.config import scenario_from_dict, scenario_to_dict
+
+    table = {"robots": {"count": 200, "region": [[-40, -10], [0, 10]], "min_spacing": 1.5}}
+    a = scenario_from_dict({**table, "seed": 7})
+    b = scenario_from_dict({**table, "seed": 7})
+    c = scenario_from_dict({**table, "seed": 8})
+    assert a.n_robots == 200 and a.robots.initial == b.robots.initial != c.robots.initial
+    pos = np.array(a.robots.initial)
+    assert np.all((pos >= [-40, -10]) & (pos <= [0, 10]))
+    diff = pos[:, None] - pos[None]
+    dist = np.sqrt(np.sum(diff * diff, axis=2)) + np.eye(200) * 1e9
+    assert dist.min() >= 1.5
+    assert scenario_from_dict(scenario_to_dict(a)) == a  # round trip keeps count, not positions
+
+
+@pytest.mark.parametrize(
+    ("robots", "names"),
+    [
+        ({"count": 5, "initial": [[0, 0]]}, "not both"),
+        ({"count": -1}, "robots.count"),
+        ({"count": 10, "region": [[0, 0], [0, 5]]}, "x_min < x_max"),
+        ({"count": 500, "region": [[0, 0], [5, 5]]}, "cannot hold robots.count = 500"),
+        ({"count": 5, "min_spacing": 0}, "robots.min_spacing"),
+    ],
+)
+def test_bad_random_starts_name_the_key(robots, names):
+    from mjswarm.scenarios.config import ConfigError, scenario_from_dict
+
+    with pytest.raises(ConfigError, match=names):
+        scenario_from_dict({"robots": robots})

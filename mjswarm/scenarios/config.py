@@ -10,6 +10,8 @@ A scenario file looks like (every section and key is optional; defaults are the 
     timestep = 0.001         # [s]
     [robots]
     initial = [[7.911, 10.427], [-12.986, 1.638], [5.075, -12.065]]   # [m]
+    # or seeded random starts (from the scenario's seed) instead of initial:
+    # count = 100, region = [[-40, -20], [0, 20]], min_spacing = 1.0
     [target]
     position = [33.776, 0.0]
     deploy_distance = 2.88
@@ -53,6 +55,7 @@ from mjswarm.robot import kinds
 from mjswarm.robot.controllers import PID
 from mjswarm.robot.fields import Elkilany2020
 from mjswarm.robot.plant import Plant
+from mjswarm.scenarios.placement import place_random
 
 __all__ = [
     "ConfigError",
@@ -88,13 +91,34 @@ def _length(key: str, value: Any) -> float:
 
 @dataclass(frozen=True)
 class Robots:
+    """Where the robots start (at rest): the positions ``initial``, or, when ``count > 0``,
+    ``count`` seeded random positions in ``region`` at least ``min_spacing`` apart
+    (:func:`mjswarm.scenarios.placement.place_random`, drawn from the scenario's ``seed``)."""
+
     initial: tuple[tuple[float, float], ...] = (
         (7.911, 10.427),
         (-12.986, 1.638),
         (5.075, -12.065),
-    )  # [m], robots start at rest
+    )  # [m]
+    count: int = 0  # > 0: place this many robots at random in region (initial is then derived)
+    region: tuple[tuple[float, float], tuple[float, float]] = ((-40.0, -20.0), (0.0, 20.0))  # [m]
+    min_spacing: float = 1.0  # [m] between two random starts
 
     def __post_init__(self) -> None:
+        integer("robots.count", self.count, low=0, high=MAX_ROBOTS)
+        if not isinstance(self.region, list | tuple) or len(self.region) != 2:
+            raise ConfigError(
+                f"robots.region must be [[x_min, y_min], [x_max, y_max]], got {show(self.region)}"
+            )
+        lo = point("robots.region[0]", self.region[0], bound=MAX_POSITION)
+        hi = point("robots.region[1]", self.region[1], bound=MAX_POSITION)
+        if not (lo[0] < hi[0] and lo[1] < hi[1]):
+            raise ConfigError(
+                f"robots.region must be [[x_min, y_min], [x_max, y_max]] with x_min < x_max and "
+                f"y_min < y_max, got {show(self.region)}"
+            )
+        object.__setattr__(self, "region", (lo, hi))
+        _length("robots.min_spacing", self.min_spacing)
         if not isinstance(self.initial, list | tuple) or len(self.initial) < 1:
             raise ConfigError(
                 "robots.initial must list at least 1 robot position [x, y], "
@@ -108,6 +132,14 @@ class Robots:
             point(f"robots.initial[{i}]", p, bound=MAX_POSITION) for i, p in enumerate(self.initial)
         )
         object.__setattr__(self, "initial", pts)
+
+    def placed(self, seed: int) -> Robots:
+        """These robots with ``initial`` drawn from ``seed`` when ``count > 0`` (else as is)."""
+        if self.count == 0:
+            return self
+        pos = place_random(self.count, self.region, self.min_spacing, seed)
+        initial = tuple((float(x), float(y)) for x, y in pos)
+        return dataclasses.replace(self, initial=initial)
 
 
 @dataclass(frozen=True)
@@ -180,6 +212,7 @@ class Scenario:
                 f"and timestep={self.timestep!r} ({n_steps:.4f} steps)"
             )
         integer("seed", self.seed, low=0, high=MAX_SEED)
+        object.__setattr__(self, "robots", self.robots.placed(self.seed))
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
         if len(self.obstacles) > MAX_OBSTACLES:
             raise ConfigError(
@@ -345,6 +378,16 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
     for key, value in data.items():
         if key not in top:
             raise ConfigError(f"unknown key {show(key)}; allowed: {', '.join(sorted(top))}")
+        if (
+            key == "robots"
+            and isinstance(value, dict)
+            and "initial" in value
+            and value.get("count", 0)
+        ):
+            raise ConfigError(
+                "robots: give robots.initial (positions) or robots.count (random starts in "
+                "robots.region), not both"
+            )
         if key in _SECTIONS:
             kwargs[key] = _build(_SECTIONS[key], value, key)
         elif key in kinds.FAMILIES:
@@ -373,7 +416,10 @@ def scenario_to_dict(s: Scenario) -> dict[str, Any]:
             return [plain(v) for v in x]
         return x
 
-    return plain(s)
+    data = plain(s)
+    if s.robots.count:  # the positions follow from count, region, min_spacing and seed
+        del data["robots"]["initial"]
+    return data
 
 
 def parse_override(text: str) -> tuple[str, Any]:
