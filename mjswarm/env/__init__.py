@@ -1,0 +1,139 @@
+"""``dm_env`` environments of the swarm on dm-control: the paper's plant as agents see it.
+
+    from mjswarm import env
+    environment = env.load("paper", task="formation", control="velocity", seed=0)
+    policy = env.expert_policy(environment)           # the paper's field (+ controller)
+    time_step = environment.reset()
+    while not time_step.last():
+        time_step = environment.step(policy(time_step))
+    pixels = environment.physics.render(240, 320, camera_id="top")   # off-screen (EGL)
+
+:func:`load` returns a ``dm_control.rl.control.Environment``: a task of :mod:`mjswarm.env.tasks`
+over a :class:`~mjswarm.env.physics.SwarmPhysics` built from the scenario's compiled model,
+whose friction and drive run in MuJoCo's callbacks, installed only while it steps. Actions,
+observations, rewards and episode ends are documented in :mod:`mjswarm.env.tasks`,
+:mod:`mjswarm.env.observations` and :mod:`mjswarm.env.rewards`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from dm_control.rl import control
+
+from mjswarm.checks import ConfigError, number
+from mjswarm.env.expert import expert_policy, random_policy, run_episode
+from mjswarm.env.physics import MODES, SwarmPhysics
+from mjswarm.env.tasks import TASKS, SwarmTask, task_class
+from mjswarm.robot import kinds
+from mjswarm.scenarios import load_scenario
+from mjswarm.scenarios.config import Scenario
+
+__all__ = [
+    "MODES",
+    "TASKS",
+    "SwarmPhysics",
+    "SwarmTask",
+    "check_control_timestep",
+    "expert_policy",
+    "load",
+    "random_policy",
+    "run_episode",
+]
+
+DEFAULT_CONTROL_TIMESTEP = 0.05  # [s] 20 Hz; 50 physics steps of the paper's 1 ms
+
+
+def check_control_timestep(control_timestep: float, physics_timestep: float) -> int:
+    """The physics steps per control step, or a :class:`ConfigError` naming both steps when
+    ``control_timestep`` is not a whole multiple (>= 1) of ``physics_timestep`` (as dm_control's
+    ``compute_n_steps``, relative tolerance 1e-8)."""
+    number("control_timestep", control_timestep, low=0.0)
+    ratio = control_timestep / physics_timestep
+    if ratio < 1 - 1e-8 or abs(ratio - round(ratio)) > 1e-8 * max(1.0, ratio):
+        raise ConfigError(
+            f"control_timestep must be a whole multiple of the physics timestep "
+            f"{physics_timestep!r} s, got {control_timestep!r} s ({ratio:.6g} physics steps)"
+        )
+    return round(ratio)
+
+
+def _controller(controller):
+    """``None`` (the scenario's), a registered kind's name (its defaults) or its parameters."""
+    if controller is None or not isinstance(controller, str):
+        if controller is not None:
+            kinds.of(controller)  # a TypeError for anything but a kind's parameters
+        return controller
+    return kinds.get("controller", controller).params()
+
+
+def load(
+    scenario: str | Scenario = "paper",
+    task: str = "formation",
+    control: str = "velocity",
+    *,
+    seed: int | None = None,
+    controller=None,
+    control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
+    time_limit: float | None = None,
+    overrides: Sequence[str] = (),
+    **task_options,
+) -> control.Environment:
+    """A ``dm_control.rl.control.Environment`` of ``scenario``'s swarm.
+
+    Args:
+        scenario: a bundled scenario name, a ``.toml`` path or a :class:`Scenario`.
+        task: ``"aggregation"``, ``"formation"`` or ``"target_deployment"``.
+        control: ``"force"`` (N, 2) [N] or ``"velocity"`` (N, 2) [m/s].
+        seed: the seed of the task's start jitter.
+        controller: velocity mode's speed controller: ``None`` (the scenario's), a registered
+            kind's name (``"pid"``, ``"smc"``: its default gains) or a kind's parameters.
+        control_timestep: [s], a whole multiple of the scenario's physics ``timestep``.
+        time_limit: the episode's length [s] (default the scenario's ``duration``).
+        overrides: dotted-key overrides of the scenario (``"controller.kp=4"``).
+        **task_options: :class:`~mjswarm.env.tasks.SwarmTask`'s options (``neighbours``,
+            ``obstacles``, ``start_jitter``, ``dv_ref``, ``out_of_bounds``,
+            ``end_on_collision``, ``end_on_success``, ``settle_speed``).
+
+    Raises:
+        ConfigError: a bad scenario, task, control mode, option or control step.
+    """
+    if isinstance(scenario, str):
+        scenario = load_scenario(scenario, list(overrides))
+    elif overrides:
+        from mjswarm.scenarios import with_changes
+
+        scenario = with_changes(scenario, list(overrides))
+    cls = task_class(task)
+    if control not in MODES:
+        raise ConfigError(f"control must be one of {', '.join(map(repr, MODES))}, got {control!r}")
+    n_sub_steps = check_control_timestep(control_timestep, scenario.timestep)
+    limit = scenario.duration if time_limit is None else time_limit
+    limit = number("time_limit", limit, low=0.0, allow_inf=True)
+    the_task = cls(
+        scenario,
+        control,
+        seed=seed,
+        control_timestep=n_sub_steps * scenario.timestep,
+        **task_options,
+    )
+    physics = SwarmPhysics.from_scenario(scenario, control, _controller(controller))
+    return _Environment(
+        physics,
+        the_task,
+        time_limit=limit if math.isfinite(limit) else float("inf"),
+        n_sub_steps=n_sub_steps,
+        legacy_step=False,
+    )
+
+
+class _Environment(control.Environment):
+    """dm_control's environment; its time limit counts whole control steps (a limit of
+    ``k * control_timestep`` ends after exactly ``k`` steps despite rounding)."""
+
+    def __init__(self, physics, task, *, time_limit, n_sub_steps, legacy_step):
+        super().__init__(physics, task, time_limit=time_limit, n_sub_steps=n_sub_steps,
+                         legacy_step=legacy_step)  # fmt: skip
+        if math.isfinite(time_limit):
+            self._step_limit = math.ceil(time_limit / self.control_timestep() - 1e-9)
