@@ -119,6 +119,33 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return view(args.path)
 
 
+def _cmd_env(args: argparse.Namespace) -> int:
+    """The expert's returns on a dm_env task, or ``dm_control.viewer`` on it (--viewer)."""
+    if args.viewer and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise ConfigError("--viewer needs a display (DISPLAY is not set); run without --viewer")
+    if args.viewer:
+        os.environ["MUJOCO_GL"] = "glfw"  # dm_control.viewer draws with GLFW, before mujoco loads
+    from mjswarm import env
+
+    options = {"seed": args.seed, "overrides": args.set}
+    if args.control_timestep is not None:
+        options["control_timestep"] = args.control_timestep
+    environment = env.load(args.scenario, args.task, args.control, **options)
+    policy = env.expert_policy(environment)
+    if args.viewer:
+        from dm_control import viewer
+
+        viewer.launch(environment, policy=policy)
+        return 0
+    for k in range(args.episodes):
+        total, last = env.run_episode(environment, policy)
+        end = "collision" if last.discount == 0 else f"t = {environment.physics.time():.2f} s"
+        print(f"episode {k}: task {args.task}, control {args.control}, expert return "
+              f"{total:.3f} over {environment.physics.time() / environment.control_timestep():.0f}"
+              f" steps ({end})")  # fmt: skip
+    return 0
+
+
 def _load(args: argparse.Namespace):
     from mjswarm.scenarios import load_scenario
 
@@ -561,6 +588,28 @@ def _parser_sweep(sub) -> None:
     p.set_defaults(func=_cmd_sweep)
 
 
+def _parser_env(sub) -> None:
+    p = sub.add_parser(
+        "env",
+        help="a dm_env task on the swarm (dm-control): the expert's return, or the viewer",
+        description="Run the paper's field (+ controller) as the expert policy of a dm_env task "
+        "and print each episode's return; --viewer opens dm_control.viewer instead.",
+    )
+    p.add_argument("task", choices=["aggregation", "formation", "target_deployment"])
+    p.add_argument("--scenario", default="paper", help="bundled name or .toml file (default paper)")
+    p.add_argument("--control", choices=["velocity", "force"], default="velocity",
+                   help="action: reference velocity (default) or force per robot")  # fmt: skip
+    step_help = "control step [s], a whole multiple of the physics step (default 0.05)"
+    p.add_argument("--control-timestep", type=float, metavar="S", help=step_help)
+    p.add_argument("--episodes", type=_positive_int, default=1, metavar="K", help="(default 1)")
+    p.add_argument("--seed", type=int, help="seed of the task's random starts")
+    p.add_argument("--viewer", action="store_true", help="open dm_control.viewer (needs a display)")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override, repeatable"
+    )
+    p.set_defaults(func=_cmd_env)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mjswarm", description="Swarm robots in MuJoCo (Yazici & Temeltas reproduction)."
@@ -574,6 +623,7 @@ def build_parser() -> argparse.ArgumentParser:
     _parser_view(sub)
     _parser_compare(sub)
     _parser_sweep(sub)
+    _parser_env(sub)
     return parser
 
 

@@ -1,4 +1,4 @@
-"""``dm_control.mujoco.Physics`` of a scenario, stepped with the robots' drive in MuJoCo's callbacks.
+"""``dm_control.mujoco.Physics`` of a scenario, stepped with the robots' drive in the callbacks.
 
 :class:`SwarmPhysics` is built from the compiled model of :func:`mjswarm.sim.model.build_model`
 (``Physics.from_model``), so an agent sees the simulator's plant: the same bodies, the quadratic

@@ -213,7 +213,9 @@ class SwarmTask(control.Task):
         bad = ~np.isfinite(a)
         if bad.any():
             i = int(np.argwhere(bad)[0][0])
-            raise ValueError(f"action {spec.name} must be finite, got {a[i].tolist()} for robot {i}")
+            raise ValueError(
+                f"action {spec.name} must be finite, got {a[i].tolist()} for robot {i}"
+            )
         out = (a < spec.minimum) | (a > spec.maximum)
         if out.any() and self.out_of_bounds == "error":
             i = int(np.argwhere(out)[0][0])
@@ -240,7 +242,8 @@ class SwarmTask(control.Task):
                    for o in s.obstacles):  # fmt: skip
                 return pos
         raise ConfigError(
-            f"start_jitter {self.start_jitter:g} m: no start without overlaps in {START_TRIES} draws"
+            f"start_jitter {self.start_jitter:g} m: no start without overlaps in {START_TRIES} "
+            "draws"
         )
 
 
