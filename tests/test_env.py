@@ -388,3 +388,17 @@ def test_the_viewer_needs_a_display(capsys, monkeypatch):
     )
     assert main(["env", "formation", "--control-timestep", "0.0015"]) == 2
     assert "whole multiple of the physics timestep 0.001 s" in capsys.readouterr().err
+
+
+def test_a_diverged_state_is_an_error_not_a_reset():
+    from dm_control.rl.control import PhysicsError
+
+    e = short_env("formation", "force")
+    e.reset()
+    e.physics.data.qpos[0] = 2e6  # [m], beyond the divergence limit of 1e6
+    with pytest.raises(PhysicsError, match=r"diverged at t = 0\.05 s .* beyond 1e\+06"):
+        e.step(np.zeros((3, 2)))
+    e.reset()
+    e.physics.data.qvel[0] = 2e6  # [m/s]: friction -4e10 N, MuJoCo resets the state and warns
+    with pytest.raises(PhysicsError, match="mjWARN_BADQACC"):
+        e.step(np.zeros((3, 2)))

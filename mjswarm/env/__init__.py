@@ -87,8 +87,9 @@ def load(
         task: ``"aggregation"``, ``"formation"`` or ``"target_deployment"``.
         control: ``"force"`` (N, 2) [N] or ``"velocity"`` (N, 2) [m/s].
         seed: the seed of the task's start jitter.
-        controller: velocity mode's speed controller: ``None`` (the scenario's), a registered
-            kind's name (``"pid"``, ``"smc"``: its default gains) or a kind's parameters.
+        controller: the speed controller: ``None`` (the scenario's), a registered kind's name
+            (``"pid"``, ``"smc"``: its default gains) or a kind's parameters; velocity mode
+            tracks ``v_ref`` with it, the expert uses it in force mode.
         control_timestep: [s], a whole multiple of the scenario's physics ``timestep``.
         time_limit: the episode's length [s] (default the scenario's ``duration``).
         overrides: dotted-key overrides of the scenario (``"controller.kp=4"``).
@@ -116,9 +117,10 @@ def load(
         control,
         seed=seed,
         control_timestep=n_sub_steps * scenario.timestep,
+        controller=_controller(controller),
         **task_options,
     )
-    physics = SwarmPhysics.from_scenario(scenario, control, _controller(controller))
+    physics = SwarmPhysics.from_scenario(scenario, control, the_task.controller)
     return _Environment(
         physics,
         the_task,

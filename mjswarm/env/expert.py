@@ -11,7 +11,7 @@ physics' state is the same as reading each robot's observation.
 * ``"velocity"`` control: the action is that ``v_ref``; the environment's speed controller tracks
   it at every physics step (with a control step equal to the physics step this is
   ``mjswarm run --backend numpy``'s loop, step for step).
-* ``"force"`` control: the expert runs the scenario's speed controller itself, once per control
+* ``"force"`` control: the expert runs the task's speed controller itself, once per control
   step (``dt = control_timestep``, the field's analytic ``dv_ref`` as feed-forward), and sends its
   force saturated in norm to ``max_force`` (:func:`mjswarm.robot.plant.saturate_norm`); its state
   restarts on every episode's first step.
@@ -50,7 +50,7 @@ def expert_policy(env: control.Environment) -> Callable[[dm_env.TimeStep], np.nd
         return velocity
 
     s = task.scenario
-    controller, dt = s.controller, env.control_timestep()
+    controller, dt = task.controller, env.control_timestep()
     memory = {"state": controller.initial_state(s.n_robots)}
 
     def force(time_step: dm_env.TimeStep) -> np.ndarray:

@@ -26,6 +26,7 @@ contact since the last :meth:`Drive.hold`.
 from __future__ import annotations
 
 import math
+import sys
 
 import mujoco
 import numpy as np
@@ -35,7 +36,7 @@ from dm_control.rl import control
 
 from mjswarm.robot.plant import Plant
 from mjswarm.scenarios.config import Scenario
-from mjswarm.sim.callbacks import installed_callbacks
+from mjswarm.sim.callbacks import MUJOCO_WARNINGS, installed_callbacks
 from mjswarm.sim.model import KEYFRAME, build_model
 from mjswarm.sim.samples import DIVERGENCE_LIMIT
 from mjswarm.sim.simulation import ComposedLaw
@@ -165,13 +166,18 @@ class SwarmPhysics(dm_mujoco.Physics):
         """``nstep`` physics steps with this physics' callbacks installed around them.
 
         Raises:
-            dm_control.rl.control.PhysicsError: MuJoCo warned of a bad state (it would reset
-                the simulation), or a robot's state became non-finite or beyond 1e6 m or m/s.
+            dm_control.rl.control.PhysicsError: MuJoCo warned of a bad state (it has reset the
+                simulation to ``qpos0`` then: the episode must be reset), or a robot's state
+                became non-finite or beyond 1e6 m or m/s.
         """
         m, d = self.model.ptr, self.data.ptr
         with self.check_invalid_state():
             with installed_callbacks(self.drive.control, self.drive.passive):
                 mujoco.mj_step(m, d, nstep)
+            texts = list(dict.fromkeys(MUJOCO_WARNINGS))
+            MUJOCO_WARNINGS.clear()
+        if texts:  # not a bad state (that raised above): say it on one line, as a run does
+            print(f"mjswarm: warning: MuJoCo: {'; '.join(texts)}", file=sys.stderr)
         state = np.concatenate([d.qpos, d.qvel])
         if not np.all(np.abs(state) <= DIVERGENCE_LIMIT):  # also catches NaN
             raise control.PhysicsError(

@@ -73,6 +73,8 @@ class SwarmTask(control.Task):
         settle_speed: speed [m/s] under which every robot counts as settled (success tests).
         control_timestep: the control step [s] (``dv_ref="difference"``); set by
             :func:`mjswarm.env.load`.
+        controller: the speed controller (a registered kind's parameters; default the
+            scenario's): velocity mode's tracker, and the expert's in force mode.
     """
 
     name = ""
@@ -92,8 +94,10 @@ class SwarmTask(control.Task):
         end_on_success: bool = True,
         settle_speed: float = rewards.SETTLE_SPEED,
         control_timestep: float | None = None,
+        controller=None,
     ):
         self.scenario = scenario
+        self.controller = scenario.controller if controller is None else controller
         self.mode = choice("control", mode, MODES)
         n, m = scenario.n_robots, len(scenario.obstacles)
         k = min(n - 1, 6) if neighbours is None else neighbours

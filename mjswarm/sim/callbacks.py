@@ -34,8 +34,8 @@ def _collector(forward: Callable | None) -> Callable:
     def collect(text: str) -> None:
         if len(MUJOCO_WARNINGS) < 100:
             MUJOCO_WARNINGS.append(str(text).strip())
-        if forward is not None:
-            forward(text)
+        if forward is not None:  # a ctypes handler (dm_control installs one) takes bytes
+            forward(str(text).encode() if isinstance(forward, ctypes._CFuncPtr) else text)
 
     return collect
 
