@@ -127,7 +127,7 @@ def _cmd_env(args: argparse.Namespace) -> int:
         os.environ["MUJOCO_GL"] = "glfw"  # dm_control.viewer draws with GLFW, before mujoco loads
     from mjswarm import env
 
-    options = {"seed": args.seed, "overrides": args.set}
+    options = {"overrides": args.set}
     if args.control_timestep is not None:
         options["control_timestep"] = args.control_timestep
     environment = env.load(args.scenario, args.task, args.control, **options)
@@ -602,7 +602,6 @@ def _parser_env(sub) -> None:
     step_help = "control step [s], a whole multiple of the physics step (default 0.05)"
     p.add_argument("--control-timestep", type=float, metavar="S", help=step_help)
     p.add_argument("--episodes", type=_positive_int, default=1, metavar="K", help="(default 1)")
-    p.add_argument("--seed", type=int, help="seed of the task's random starts")
     p.add_argument("--viewer", action="store_true", help="open dm_control.viewer (needs a display)")
     p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override, repeatable"
