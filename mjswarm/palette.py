@@ -2,6 +2,9 @@
 all colour robot ``i`` and the markers from here, so a robot looks the same everywhere.
 
 Robots cycle through tab10 without its red and grey, which mark obstacles and references.
+Where several runs share one plot (a rerun comparison), run ``r`` takes one colour family (hue
+``ROBOTS[r % 8]``, named ``FAMILY_NAMES[r % 8]``) and its robots are shades of it
+(:func:`family_rgbs`). The five phases have their own colours (``PHASES``).
 Colours are RGB bytes; :func:`rgba` gives MuJoCo's floats in [0, 1].
 """
 
@@ -27,6 +30,15 @@ OBSTACLE = (200, 50, 50)  # obstacle posts
 REGION = (200, 50, 50, 110)  # obstacles' repulsive regions (RGBA, translucent)
 REFERENCE = (150, 150, 150)  # reference lines: desired distances, v_ref
 FORMATION = (120, 120, 120)  # the desired formation's outline
+GRID = (70, 70, 70)  # the metre grid under the arena
+FAMILY_NAMES = ("blue", "orange", "green", "purple", "cyan", "pink", "olive", "brown")  # ROBOTS
+# Phases (mjswarm.analysis.phases.PHASE_NAMES order), five distinct hues: gathering, formation
+# travel, obstacle avoidance (the obstacles' red), deployment (the target's gold), deployed.
+PHASES = np.array(
+    [[31, 119, 180], [44, 160, 44], [200, 50, 50], [230, 180, 30], [148, 103, 189]],
+    dtype=np.uint8,
+)
+SHADE_SPAN = 0.35  # family shades run from this far towards white to this far towards black
 
 
 def robot_rgb(i: int) -> tuple[int, int, int]:
@@ -38,6 +50,16 @@ def robot_rgb(i: int) -> tuple[int, int, int]:
 def robot_rgbs(n: int) -> np.ndarray:
     """RGB bytes of robots ``0..n-1`` as an ``(n, 3)`` uint8 array (for batched drawing)."""
     return ROBOTS[np.arange(n) % len(ROBOTS)]
+
+
+def family_rgbs(run: int, n: int) -> np.ndarray:
+    """RGB bytes ``(n, 3)`` of ``n`` shades of run ``run``'s colour family, light to dark (one
+    robot: the family's hue itself)."""
+    base = ROBOTS[run % len(ROBOTS)].astype(float)
+    mix = np.linspace(SHADE_SPAN, -SHADE_SPAN, n) if n > 1 else np.zeros(1)
+    toward = np.where(mix[:, None] > 0, 255.0, 0.0)
+    out = base + np.abs(mix)[:, None] * (toward - base)
+    return np.rint(out).astype(np.uint8)
 
 
 def rgba(color, alpha: float = 1.0) -> tuple[float, float, float, float]:

@@ -58,18 +58,23 @@ def view_queries(bp) -> set[str]:
     return out
 
 
-def temporal(chunks, entity: str, component: str) -> tuple[np.ndarray, np.ndarray, list]:
-    """(sim_time [ns], step, values per row) of a temporal component, sorted by step."""
-    times, steps, values = [], [], []
+def temporal(
+    chunks, entity: str, component: str, dt: float = 0.001
+) -> tuple[np.ndarray, np.ndarray, list]:
+    """(sim_time [ns], sample index k = t / dt, values per row) of a temporal component, sorted
+    by time (``sim_time`` is the only timeline)."""
+    times, values = [], []
     for static, batch in chunks[entity]:
         if static or component not in batch.schema.names:
             continue
+        assert [n for n in batch.schema.names if not n.startswith(("rerun.", "Row", "_"))
+                and ":" not in n] == ["sim_time"]  # fmt: skip
         times.append(batch.column("sim_time").cast(pa.int64()).to_numpy())
-        steps.append(batch.column("step").to_numpy())
         values.extend(batch.column(component).to_pylist())
-    t, k = np.concatenate(times), np.concatenate(steps)
-    order = np.argsort(k, kind="stable")
-    return t[order], k[order], [values[i] for i in order]
+    t = np.concatenate(times)
+    order = np.argsort(t, kind="stable")
+    k = np.rint(t[order] / (dt * NS)).astype(np.int64)
+    return t[order], k, [values[i] for i in order]
 
 
 def static_value(chunks, entity: str, component: str):
@@ -139,11 +144,7 @@ def test_positions_and_timelines_equal_the_trajectory(paper12):
     strips = np.asarray(strips, dtype=np.float32)  # (K, N, 2 points, 2)
     np.testing.assert_array_equal(strips[1:, :, 0], strips[:-1, :, 1])
     np.testing.assert_array_equal(strips[:, :, 1], traj.pos[ks].astype(np.float32))
-    assert static_value(chunks, "/runs/pid/arena/robots", "Points2D:labels") == [
-        "pid robot 0",
-        "pid robot 1",
-        "pid robot 2",
-    ]
+    assert static_value(chunks, "/runs/pid/arena/robots", "Points2D:labels") == ["0", "1", "2"]
 
 
 def test_streamed_chunk_by_chunk(paper12):
@@ -191,10 +192,10 @@ def test_phases_and_events_equal_the_run(paper12):
     kinds = [e.kind for e in phases.events]
     assert kinds == ["gathering_end", "obstacle_start"]  # this run's phase changes
     logged = events(chunks, "/runs/pid/events")
-    assert [(t, text.split(":")[0], lvl) for t, text, lvl in logged] == [
+    assert [(t, text.removeprefix("[pid] ").split(":")[0], lvl) for t, text, lvl in logged] == [
         (round(e.time * NS), e.kind, "INFO") for e in phases.events
     ]
-    assert [text for _, text, _ in logged] == [f"{e.kind}: {e.detail}" for e in phases.events]
+    assert [text for _, text, _ in logged] == [f"[pid] {e.kind}: {e.detail}" for e in phases.events]
     _, k, rows = temporal(chunks, "/runs/pid/phase", "Scalars:scalars")
     labels = phase_at(phases, traj.t)
     np.testing.assert_array_equal(np.ravel(rows), labels[k])
@@ -226,32 +227,65 @@ def test_metadata_and_reference_geometry(paper12):
     sides = np.linalg.norm(np.diff(tri, axis=0), axis=1)
     np.testing.assert_allclose(sides, 5.0, rtol=1e-6)  # the desired triangle, side d_des
     np.testing.assert_allclose(tri[:3].mean(axis=0), s.target.position, atol=1e-5)
-    label = static_value(chunks, "/runs/pid/arena/formation", "LineStrips2D:labels")
-    assert label == ["desired formation: side d_des = 5 m"]
+    labels = static_value(chunks, "/runs/pid/arena/labels", "Points2D:labels")
+    assert labels == [
+        "target, deploy r = 2.88 m",
+        "desired formation, side 5 m",
+        "obstacle 0, repulsive r = 5.752 m",
+    ]
+    # Each label sits outside its object, LABEL_GAP beyond it, with a leader line to it.
+    spots = np.asarray(static_value(chunks, "/runs/pid/arena/labels", "Points2D:positions"))
+    gap = recording.logger.LABEL_GAP
+    target, obstacle = np.asarray(s.target.position), np.asarray(s.obstacles[0].position)
+    reach = max(2.88, 5.0 / np.sqrt(3.0))
+    np.testing.assert_allclose(spots[0], target - [0, reach + gap], rtol=1e-6)
+    np.testing.assert_allclose(spots[1], target + [0, reach + gap], rtol=1e-6)
+    np.testing.assert_allclose(spots[2], obstacle + [0, 5.752 + gap], rtol=1e-6)
+    leaders = static_value(chunks, "/runs/pid/arena/labels/leaders", "LineStrips2D:strips")
+    np.testing.assert_allclose([seg[1] for seg in leaders], spots, rtol=1e-6)
+    assert not any(
+        "labels" in batch.schema.names[0] for _, batch in chunks["/runs/pid/arena/target"]
+    )
+
+
+def blueprint_values(bp) -> dict[str, dict[str, list]]:
+    """Blueprint entity -> {component: last value} of every component logged there."""
+    out: dict[str, dict[str, list]] = defaultdict(dict)
+    for entity, items in bp.items():
+        for _, batch in items:
+            for col in batch.schema.names:
+                if ":" in col:
+                    out[entity][col] = batch.column(col).to_pylist()[-1]
+    return out
 
 
 def test_blueprint_is_stored(paper12):
-    _, path, _ = paper12
+    result, path, _ = paper12
     (bp,) = blueprints(path)
-    queries = view_queries(bp)
-    names, ranges = set(), {}
-    for entity, items in bp.items():
-        for _, batch in items:
-            cols = batch.schema.names
-            if "ViewBlueprint:display_name" in cols:
-                names.update(x[0] for x in batch.column("ViewBlueprint:display_name").to_pylist())
-            if "VisibleTimeRanges:ranges" in cols:
-                ranges[entity] = batch.column("VisibleTimeRanges:ranges").to_pylist()[-1]
-    assert {"arena (top-down, x-y [m])", "events", "phase", "speed |v| [m/s]"} <= names
+    values = blueprint_values(bp)
+    names = {v["ViewBlueprint:display_name"][0] for v in values.values()
+             if "ViewBlueprint:display_name" in v}  # fmt: skip
+    assert {"pid: elkilany2020 + pid, x-y [m]", "events", "phase", "speed |v| [m/s]"} <= names
     assert {
         "/runs/pid/arena/**",
+        "/scale/**",
         "/runs/pid/distance/robot_target/**",
         "/runs/pid/events",
-    } <= queries
-    # The path is drawn from the start up to the time cursor.
-    (entity, value), *_ = ranges.items()
-    assert "runs/pid/arena/paths" in entity
-    assert value == [{"timeline": "sim_time", "range": {"start": None, "end": 0}}]
+    } <= view_queries(bp)
+    # The time panel opens on sim_time following the data (PlayState 3), i.e. at its end.
+    panel = values["/time_panel"]
+    assert panel["TimePanelBlueprint:timeline"] == ["sim_time"]
+    assert panel["TimePanelBlueprint:play_state"] == [3]
+    # The path is drawn from the start up to the time cursor, on sim_time.
+    (trail,) = [v["VisibleTimeRanges:ranges"] for e, v in values.items()
+                if e.endswith("overrides/runs/pid/arena/paths/visualizers")]  # fmt: skip
+    assert trail == [{"timeline": "sim_time", "range": {"start": None, "end": 0}}]
+    # Every time series (and the phase lane) shows the whole run, 0 .. duration, all its data.
+    axes = [v["TimeAxis:view_range"] for e, v in values.items() if e.endswith("/TimeAxis")]
+    assert len(axes) == 6  # 5 time series + the phase lane
+    assert all(a == [{"start": 0, "end": round(result.scenario.duration * NS)}] for a in axes)
+    legends = [v["PlotLegend:visible"] for e, v in values.items() if e.endswith("/PlotLegend")]
+    assert legends == [[False]] * 5
 
 
 def test_two_runs_share_one_recording(tmp_path):
@@ -305,8 +339,8 @@ def test_finish_alone_logs_a_finished_run_with_collisions(tmp_path):
     _, k, rows = temporal(chunks, "/runs/late/arena/robots", "Points2D:positions")
     np.testing.assert_array_equal(k, [*range(0, 101, 7), 100])
     assert events(chunks, "/runs/late/events") == [
-        (30_500_000, "collision: robot0/body - robot1/body", "WARN"),
-        (50_000_000, "collision: robot2/body - obstacle0", "WARN"),
+        (30_500_000, "[late] collision: robot0/body - robot1/body", "WARN"),
+        (50_000_000, "[late] collision: robot2/body - obstacle0", "WARN"),
     ]
 
 

@@ -4,6 +4,8 @@
 ``.rrd`` file, a running viewer, a spawned one) and :func:`view`;
 :mod:`~mjswarm.output.recording.logger` holds :class:`RunLogger` (one run's entities, documented
 there); :mod:`~mjswarm.output.recording.blueprint` the default layout;
+:mod:`~mjswarm.output.recording.scale` the metre grid;
+:mod:`~mjswarm.output.recording.headless` the real viewer on a private display (tests, screenshots);
 :mod:`~mjswarm.output.recording.bench` the recording overhead::
 
     with Recording(rrd="out.rrd") as rec:
@@ -21,7 +23,10 @@ from mjswarm.output.recording.blueprint import default_blueprint
 from mjswarm.output.recording.logger import (
     DEFAULT_INTERVAL,
     FORCE_ARROW_SCALE,
-    STEP_TIMELINE,
+    MAX_ARENA_POINTS,
+    MAX_PATH_POINTS,
+    PER_PAIR_MAX,
+    PER_ROBOT_MAX,
     TIMELINE,
     VELOCITY_ARROW_TIME,
     RunLogger,
@@ -31,7 +36,10 @@ from mjswarm.output.recording.sinks import Recording, view
 __all__ = [
     "DEFAULT_INTERVAL",
     "FORCE_ARROW_SCALE",
-    "STEP_TIMELINE",
+    "MAX_ARENA_POINTS",
+    "MAX_PATH_POINTS",
+    "PER_PAIR_MAX",
+    "PER_ROBOT_MAX",
     "TIMELINE",
     "VELOCITY_ARROW_TIME",
     "Recording",

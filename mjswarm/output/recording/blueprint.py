@@ -1,19 +1,33 @@
 """The default layout (rerun blueprint) of a recording of one or more runs, and its arena bounds.
 
-Left (3/5 of the width): the top-down arena (all runs overlaid, paths drawn up to the time
-cursor) over a phase timeline and a tab with the event log, the scenarios and the summaries.
-Right: stacked time series: robot–target, robot–obstacle and robot–robot distances with their
-reference lines, speed, |force| and the phase label. The entities are described in
-:mod:`mjswarm.output.recording.logger`.
+One run: left (3/5 of the width) the top-down arena (paths drawn up to the time cursor, a metre
+grid) over the phase lane and a tab with the event log, the scenario and the summary; right,
+stacked time series: robot-target, robot-obstacle and robot-robot distances with their
+reference lines, speed and |force|.
+
+Several runs (``--compare``, ``paper.rrd``): one recording, and the blueprint gives each run
+its own arena view in a grid (``ceil(sqrt(K))`` columns, as the mp4 comparison), named by the
+run and its colour family; one phase lane per run; tabs with the events of all runs (each line
+names its run) and one scenario and one summary document per run. The time series overlay the
+runs on one time axis, run ``r`` in colour family ``r``; their legends are hidden (they would
+list 3 K entries in a plot 100 px high): the arena views' titles are the key.
+
+Every layout opens on ``sim_time`` following the data, which for a finished file is its end (a
+live run is followed as it comes); every time series shows the whole run (``0 ..
+duration``, the longest run's), and the arena's trails are set on ``sim_time``, the only
+timeline. The entities are described in :mod:`mjswarm.output.recording.logger`.
 """
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mjswarm import palette
 from mjswarm.output.recording.logger import TIMELINE
+from mjswarm.output.recording.scale import ENTITY as SCALE_ENTITY
 
 if TYPE_CHECKING:
     import rerun.blueprint as rrb
@@ -21,18 +35,22 @@ if TYPE_CHECKING:
     from mjswarm.output.recording.logger import RunLogger
 
 BOUNDS_MARGIN = 2.0  # [m] around the robots' starts, the deploy circles and repulsive regions
+PLAY_STATE = "following"  # the time cursor opens at the latest data: a finished file's end
 
 
 def bounds(runs: list[RunLogger]) -> tuple[list[float], list[float]]:
     """The arena view's ``(x_range, y_range)`` [m]: every run's initial positions, deploy
-    circle and obstacles' repulsive regions, plus ``BOUNDS_MARGIN``."""
+    circle, labels and obstacles' repulsive regions, plus ``BOUNDS_MARGIN``."""
+    from mjswarm.output.recording.logger import LABEL_GAP
+
     pts = []
     for r in runs:
         s = r.scenario
         pts.extend(s.robots.initial)
-        d = s.target.deploy_distance
+        d = max(s.target.deploy_distance, s.formation.desired_distance / math.sqrt(3.0))
+        d += LABEL_GAP
         pts.extend(r.target + np.array([[-d, -d], [d, d]]))
-        rad = s.field.d_lim_obstacle
+        rad = s.field.d_lim_obstacle + LABEL_GAP
         for o in r.obstacles:
             pts.extend(o + np.array([[-rad, -rad], [rad, rad]]))
     p = np.asarray(pts, dtype=float)
@@ -40,62 +58,121 @@ def bounds(runs: list[RunLogger]) -> tuple[list[float], list[float]]:
     return [float(lo[0]), float(hi[0])], [float(lo[1]), float(hi[1])]
 
 
-def default_blueprint(runs: list[RunLogger]) -> rrb.Blueprint:
-    """The default layout for the given runs (see the module docstring)."""
-    import rerun.blueprint as rrb
+def duration(runs: list[RunLogger]) -> float:
+    """The longest run's scenario duration [s]: the time series' x-range ends there."""
+    return max(r.scenario.duration for r in runs)
 
-    def paths(*parts: str) -> list[str]:
-        return [r.path(*parts) for r in runs]
+
+def view_title(run: RunLogger, n_runs: int) -> str:
+    """The arena view's title: the run, its field/controller and (several runs) its colours."""
+    s = run.scenario
+    what = f"{run.name}: {s.field.kind} + {s.controller.kind}"
+    if n_runs > 1:
+        what += f" ({palette.FAMILY_NAMES[run.index % len(palette.FAMILY_NAMES)]})"
+    return f"{what}, x-y [m]"
+
+
+def _arena(run: RunLogger, n_runs: int) -> rrb.Spatial2DView:
+    import rerun.blueprint as rrb
 
     trail = rrb.VisibleTimeRanges(
         timeline=TIMELINE,
         start=rrb.TimeRangeBoundary.infinite(),
         end=rrb.TimeRangeBoundary.cursor_relative(),
     )
-    x_range, y_range = bounds(runs)
-    arena = rrb.Spatial2DView(
-        name="arena (top-down, x-y [m])",
+    x_range, y_range = bounds([run])
+    return rrb.Spatial2DView(
+        name=view_title(run, n_runs),
         origin="/",
-        contents=[f"/{p}/**" for p in paths("arena")],
-        overrides={f"/{p}": trail for p in paths("arena", "paths")},
+        contents=[f"/{run.path('arena')}/**", f"/{SCALE_ENTITY}/**"],
+        overrides={f"/{run.path('arena', 'paths')}": trail},
         visual_bounds=rrb.VisualBounds2D(x_range=x_range, y_range=y_range),
+    )
+
+
+def default_blueprint(runs: list[RunLogger]) -> rrb.Blueprint:
+    """The default layout for the given runs (see the module docstring)."""
+    import rerun.blueprint as rrb
+
+    k = len(runs)
+
+    def paths(*parts: str) -> list[str]:
+        return [r.path(*parts) for r in runs]
+
+    whole_run = rrb.TimeAxis(
+        view_range=rrb.TimeRange(
+            start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+            end=rrb.TimeRangeBoundary.absolute(seconds=duration(runs)),
+        ),
+        link="Independent",
+    )
+    all_data = rrb.VisibleTimeRanges(
+        timeline=TIMELINE,
+        start=rrb.TimeRangeBoundary.infinite(),
+        end=rrb.TimeRangeBoundary.infinite(),
     )
 
     def series(name: str, *parts: str, children: bool = True) -> rrb.TimeSeriesView:
         contents = [f"/{p}/**" if children else f"/{p}" for p in paths(*parts)]
-        return rrb.TimeSeriesView(name=name, origin="/", contents=contents)
+        return rrb.TimeSeriesView(
+            name=name,
+            origin="/",
+            contents=contents,
+            axis_x=whole_run,
+            time_ranges=all_data,
+            plot_legend=rrb.PlotLegend(visible=False),
+        )
 
-    right = [series("robot-target distance [m]", "distance", "robot_target")]
+    key = "colours as in the arena" if all(r.per_robot for r in runs) else "min/mean/max"
+    right = [series(f"robot-target distance [m]; grey: deploy distance; {key}", "distance",
+                    "robot_target")]  # fmt: skip
     if any(len(r.obstacles) for r in runs):
-        right.append(series("robot-obstacle distance (nearest) [m]", "distance", "robot_obstacle"))
+        right.append(series("distance to nearest obstacle [m]; grey: repulsive radius",
+                            "distance", "robot_obstacle"))  # fmt: skip
     if any(r.n_robots > 1 for r in runs):
-        right.append(series("robot-robot distance [m]", "distance", "robot_robot"))
+        right.append(series("robot-robot distance [m]; grey: d_des", "distance", "robot_robot"))
     right += [
         series("speed |v| [m/s]", "speed", children=False),
         series("drive force |u| [N]", "force", children=False),
-        series(
-            "phase (0 gathering, 1 travel, 2 avoidance, 3 deployment, 4 deployed)",
-            "phase",
-            children=False,
-        ),
     ]
-    texts = rrb.Tabs(
-        rrb.TextLogView(name="events", origin="/", contents=[f"/{p}" for p in paths("events")]),
-        rrb.TextDocumentView(
-            name="scenario", origin="/", contents=[f"/{p}" for p in paths("scenario")]
-        ),
-        rrb.TextDocumentView(
-            name="summary", origin="/", contents=[f"/{p}" for p in paths("summary")]
+    events = rrb.TextLogView(
+        name="events",
+        origin="/",
+        contents=[f"/{p}" for p in paths("events")],
+        columns=rrb.TextLogColumns(
+            timeline_columns=[TIMELINE], text_log_columns=["loglevel", "body"]
         ),
     )
+
+    def documents(kind: str) -> list[rrb.TextDocumentView]:
+        return [
+            rrb.TextDocumentView(
+                name=kind if k == 1 else f"{kind}: {r.name}",
+                origin="/",
+                contents=[f"/{r.path(kind)}"],
+            )  # fmt: skip
+            for r in runs
+        ]
+
+    texts = rrb.Tabs(events, *documents("summary"), *documents("scenario"))
     phase_lanes = rrb.StateTimelineView(
-        name="phase", origin="/", contents=[f"/{p}" for p in paths("phase_name")]
+        name="phase" if k == 1 else "phase of each run",
+        origin="/",
+        contents=[f"/{p}" for p in paths("phase_name")],
+        time_view=whole_run,
     )
+    if k == 1:
+        arenas = _arena(runs[0], k)
+    else:
+        arenas = rrb.Grid(*(_arena(r, k) for r in runs), grid_columns=math.ceil(math.sqrt(k)))
+    lane_share = 1.0 if k == 1 else 0.6 + 0.5 * k  # about one lane's height per run
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(arena, phase_lanes, texts, row_shares=[5, 1, 2]),
+            rrb.Vertical(arenas, phase_lanes, texts, row_shares=[6, lane_share, 2]),
             rrb.Vertical(*right),
             column_shares=[3, 2],
         ),
-        collapse_panels=False,
+        rrb.TimePanel(timeline=TIMELINE, play_state=PLAY_STATE, state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
     )

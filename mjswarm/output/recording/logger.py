@@ -3,35 +3,49 @@
 Each run is logged under its own entity prefix ``runs/<name>``, so several runs (``runs/pid``,
 ``runs/smc``) share one recording and one timeline for comparison.
 
-Timelines: ``sim_time`` (duration [s], the sample time ``t_k = k dt``) and ``step`` (sample index
-``k``). Entities under ``runs/<name>/`` (units SI; ``N`` robots, ``P = N (N-1) / 2`` pairs in
-``np.triu_indices(N, 1)`` order, as in :mod:`mjswarm.analysis.phases`):
+Timeline: ``sim_time`` (duration [s], the sample time ``t_k = k dt``), the only one: every view
+and every trail is set on it. Entities under ``runs/<name>/`` (units SI; ``N`` robots,
+``P = N (N-1) / 2`` pairs in ``np.triu_indices(N, 1)`` order, as in
+:mod:`mjswarm.analysis.phases`):
 
-* ``arena/robots`` Points2D, ``N`` per row: positions [m] (static colours, labels, radii).
+* ``arena/robots`` Points2D, one batch of ``N`` positions [m] per row (static colours, radii, and
+  labels ``"0" .. "N-1"`` up to ``PER_ROBOT_MAX`` robots).
 * ``arena/paths`` LineStrips2D, ``N`` per row: the path segment from the previous logged sample;
   the default blueprint shows this entity over ``(-inf, cursor]``, which draws the whole path up
   to the time cursor (rerun's trail idiom) while the data stays linear in the run length.
-* ``arena/v_ref``, ``arena/force`` Arrows2D from each robot: ``v_ref * VELOCITY_ARROW_TIME`` [m]
-  (where the reference would take the robot in that time) and ``u * FORCE_ARROW_SCALE`` [m].
+* ``arena/v_ref``, ``arena/force`` Arrows2D from each robot (up to ``PER_ROBOT_MAX`` robots):
+  ``v_ref * VELOCITY_ARROW_TIME`` [m] (where the reference would take the robot in that time) and
+  ``u * FORCE_ARROW_SCALE`` [m].
 * static reference geometry: ``arena/target`` (+ ``arena/target/deploy_distance`` circle),
   ``arena/obstacles`` (posts, physical radius) + ``arena/obstacles/repulsive_region`` (circles of
   ``field.d_lim_obstacle``), ``arena/formation``: the *desired* formation, an equilateral triangle
   of side ``d_des`` centred on the target. (The field's equilibrium can differ: for
-  ``elkilany2020`` at the paper's settings the robots settle on a 4.688 m triangle.)
-* Scalars: ``speed`` |v| [m/s] and ``force`` |u| [N] (``N`` per row); ``distance/robot_target``
-  (``N``), ``distance/robot_obstacle`` (``N``, nearest obstacle), ``distance/robot_robot`` (``P``),
-  each with a reference line child: ``.../deploy_distance``, ``.../d_lim_obstacle``,
-  ``.../desired``; all distances are ``sqrt(dx*dx + dy*dy)`` in float64.
+  ``elkilany2020`` at the paper's settings the robots settle on a 4.688 m triangle.) Their
+  names sit in ``arena/labels`` (Points2D, labels only), ``LABEL_GAP`` outside the object
+  they name, joined to it by a leader line (``arena/labels/leaders``), so that no two labels
+  pile up on the target.
+* Scalars, one line per robot (per pair) up to ``PER_ROBOT_MAX`` robots (``PER_PAIR_MAX`` for
+  pairs): ``speed`` |v| [m/s] and ``force`` |u| [N] (``N`` per row); ``distance/robot_target``
+  (``N``), ``distance/robot_obstacle`` (``N``, nearest obstacle), ``distance/robot_robot``
+  (``P``), each with a reference line child: ``.../deploy_distance``, ``.../d_lim_obstacle``,
+  ``.../desired``; all distances are ``sqrt(dx*dx + dy*dy)`` in float64. Above those counts the
+  same entities hold aggregates instead (``AGGREGATES``): min / mean / max over robots of the
+  robot-target distance, min / mean of the nearest obstacle, min separation / mean
+  nearest-neighbour distance of the robots, mean / max of speed and force. A series' name
+  carries its unit.
 * ``phase`` Scalars (labels of :func:`mjswarm.analysis.phases.phase_at`: 0 gathering, 1 formation
   travel, 2 obstacle avoidance, 3 deployment, 4 deployed) and ``phase_name`` StateChange (their
-  names).
-* ``events`` TextLog: every phase change (``"<kind>: <detail>"`` from ``Phases.events``) and
-  every collision onset (level WARN, ``"collision: <geom> - <geom>"``).
+  names, coloured by ``palette.PHASES`` through a static StateConfiguration).
+* ``events`` TextLog: every phase change (``"[<run>] <kind>: <detail>"`` from
+  ``Phases.events``) and every collision onset (level WARN, ``"[<run>] collision: <geom> -
+  <geom>"``); the run's name is in the text, so a table of several runs' events reads.
 * ``scenario`` TextDocument (static): field, controller, gains, seed and the scenario dict as
   JSON; ``summary`` TextDocument (static, at the end): the run's Table-III summary.
 
-Colours come from :mod:`mjswarm.palette`: run ``r`` of ``N`` robots takes robot colours
-``r N .. r N + N - 1``, so overlaid runs differ.
+Colours come from :mod:`mjswarm.palette`: a run alone uses the robots' own colours; in a
+recording of several runs, run ``r`` takes colour family ``r`` (its robots are shades of one
+hue, :func:`mjswarm.palette.family_rgbs`), so runs overlaid in one plot are told apart by hue
+(:meth:`RunLogger.set_family`, called by the recording when its second run is added).
 
 Streaming: positions, arrows, speeds, forces, distances and collisions are sent chunk by chunk
 with ``send_columns`` (the simulation calls :meth:`RunLogger.on_chunk` every 5000 samples), so a
@@ -41,8 +55,11 @@ end of deployment is defined from the final distances, so the phase series is kn
 Decimation: samples ``k`` with ``k % every == 0`` and the last sample are logged; the default
 ``every`` is one sample per ``DEFAULT_INTERVAL`` = 10 ms of simulated time (10 samples at the
 paper's 1 ms), which keeps an 80 s paper run at about 4 MB (``every=1``, every sample: about
-40 MB). Events keep their exact times; the phase series also has the samples on either side of
-each change, so its steps are exact.
+40 MB). The arena entities (points, paths, arrows) are thinned further where a run would give
+more than ``MAX_PATH_POINTS`` points per robot or ``MAX_ARENA_POINTS`` points in all: at 1000
+robots an 80 s run keeps 1000 arena samples (one per 80 ms), so the file and the viewer's work
+stay bounded. Events keep their exact times; the phase series also has the samples on either
+side of each change, so its steps are exact.
 
 rerun is imported inside the functions that log, never when this module is imported.
 """
@@ -66,10 +83,22 @@ if TYPE_CHECKING:
     from mjswarm.studies.run import RunResult
 
 TIMELINE = "sim_time"  # duration timeline [s]
-STEP_TIMELINE = "step"  # sequence timeline: sample index k
 DEFAULT_INTERVAL = 0.01  # [s] of simulated time between logged samples by default
 VELOCITY_ARROW_TIME = 0.5  # [s] a v_ref arrow is the distance covered at v_ref in this time
 FORCE_ARROW_SCALE = 0.5  # [m/N] a force arrow's length per newton
+PER_ROBOT_MAX = 12  # robots: above, aggregate series, no robot labels, no arrows
+PER_PAIR_MAX = 4  # robots (6 pairs): above, min separation / mean nearest neighbour per row
+MAX_PATH_POINTS = 10_000  # arena samples per robot at most
+MAX_ARENA_POINTS = 1_000_000  # arena samples x robots at most, per run
+LABEL_GAP = 2.0  # [m] between a reference object's edge and its label
+AGGREGATES = {  # entity -> names of its aggregate series (above PER_ROBOT_MAX / PER_PAIR_MAX)
+    "speed": ("mean", "max"),
+    "force": ("mean", "max"),
+    "distance/robot_target": ("min", "mean", "max"),
+    "distance/robot_obstacle": ("min", "mean"),
+    "distance/robot_robot": ("min separation", "mean nearest neighbour"),
+}
+UNITS = {"speed": "m/s", "force": "N"}  # the distances are in m
 
 
 def _ns(t: np.ndarray) -> np.ndarray:
@@ -78,14 +107,11 @@ def _ns(t: np.ndarray) -> np.ndarray:
     return np.rint(np.asarray(t, dtype=float) * 1e9).astype("timedelta64[ns]")
 
 
-def _indexes(t: np.ndarray, k: np.ndarray) -> list:
-    """Both timelines' columns for samples at times ``t`` [s] with indices ``k``."""
+def _indexes(t: np.ndarray) -> list:
+    """The timeline column for samples at times ``t`` [s]."""
     import rerun as rr
 
-    return [
-        rr.TimeColumn(TIMELINE, duration=_ns(t)),
-        rr.TimeColumn(STEP_TIMELINE, sequence=np.asarray(k, dtype=np.int64)),
-    ]
+    return [rr.TimeColumn(TIMELINE, duration=_ns(t))]
 
 
 def _norm(x: np.ndarray) -> np.ndarray:
@@ -93,9 +119,15 @@ def _norm(x: np.ndarray) -> np.ndarray:
     return np.sqrt(x[..., 0] * x[..., 0] + x[..., 1] * x[..., 1])
 
 
-def _palette_colors(start: int, count: int, step: int = 1) -> np.ndarray:
-    """Robot colours ``start, start + step, ...`` (``count`` of them) of the one palette."""
-    return palette.ROBOTS[(start + step * np.arange(count)) % len(palette.ROBOTS)]
+def nearest_neighbour(pos: np.ndarray) -> np.ndarray:
+    """Distance [m] from each robot to its nearest other robot, ``(K, N)`` from ``(K, N, 2)``
+    (a k-d tree per row, so N = 1000 costs about a millisecond a row)."""
+    from scipy.spatial import cKDTree
+
+    out = np.empty(pos.shape[:2])
+    for k, row in enumerate(pos):
+        out[k] = cKDTree(row).query(row, k=2)[0][:, 1]
+    return out
 
 
 def _triangle(center: np.ndarray, side: float, toward: np.ndarray) -> np.ndarray:
@@ -137,6 +169,9 @@ class RunLogger:
         target: the target's position ``(2,)`` [m].
         obstacles: the obstacles' positions ``(M, 2)`` [m].
         colors: the robots' colours ``(N, 3)`` (RGB bytes).
+        family: the colour family's index, or None (a run alone: the robots' own colours).
+        per_robot: one series per robot (``N <= PER_ROBOT_MAX``), else aggregates.
+        per_pair: one series per pair (``N <= PER_PAIR_MAX``), else aggregates.
     """
 
     def __init__(
@@ -153,15 +188,19 @@ class RunLogger:
         self.prefix = f"runs/{name}"
         n = scenario.n_robots
         self.n_robots = n
-        self._iu, self._ju = np.triu_indices(n, 1)
+        self.per_robot = n <= PER_ROBOT_MAX
+        self.per_pair = n <= PER_PAIR_MAX
+        self._iu, self._ju = np.triu_indices(n, 1) if self.per_pair else (np.zeros(0, int),) * 2
         self.target = np.asarray(scenario.target.position, dtype=float)
         self.obstacles = np.asarray([o.position for o in scenario.obstacles], float).reshape(-1, 2)
         self.index = index
-        self.colors = _palette_colors(index * n, n)
+        self.family: int | None = None
+        self.colors = palette.robot_rgbs(n)
+        self._arena_every: int | None = None  # fixed by the first chunk (needs the run length)
         self._done = 0  # samples [0, _done) have been seen
         self._prev_pos: np.ndarray | None = None
         self._n_collisions = 0
-        self._last_logged: tuple[float, int] = (0.0, 0)
+        self._last_logged = 0.0
         self._finished = False
         self._log_static()
 
@@ -172,6 +211,22 @@ class RunLogger:
     @property
     def _stream(self):
         return self.recording.stream
+
+    def set_family(self, family: int | None) -> None:
+        """Colour this run's robots and series as colour family ``family`` (None: the robots'
+        own colours) and re-log the styles (static, so the last one sent holds)."""
+        self.family = family
+        n = self.n_robots
+        self.colors = palette.robot_rgbs(n) if family is None else palette.family_rgbs(family, n)
+        self._log_robot_styles()
+        self._log_series_styles()
+
+    def arena_every(self, total: int) -> int:
+        """The stride [samples] of the arena entities for a run of ``total`` samples: ``every``,
+        or more so that at most ``MAX_PATH_POINTS`` per robot and ``MAX_ARENA_POINTS`` in all
+        are logged."""
+        rows = max(1, min(MAX_PATH_POINTS, MAX_ARENA_POINTS // self.n_robots))
+        return max(self.every, -(-total // rows))
 
     # --- static ---------------------------------------------------------------------------------
     def _log_static(self) -> None:
@@ -187,49 +242,70 @@ class RunLogger:
         self._log_robot_styles()
         self._log_reference_geometry()
         self._log_series_styles()
+        self._log_phase_styles()
 
     def _log_robot_styles(self) -> None:
         """Colours, labels and radii of the per-sample arena entities."""
         import rerun as rr
 
         log, s = self._stream.log, self.scenario
-        labels = [f"{self.name} robot {i}" for i in range(self.n_robots)]
+        labels = [str(i) for i in range(self.n_robots)] if self.per_robot else None
         log(
             self.path("arena", "robots"),
-            rr.Points2D.from_fields(colors=self.colors, labels=labels, radii=s.plant.radius),
+            rr.Points2D.from_fields(
+                colors=self.colors,
+                labels=labels,
+                show_labels=self.per_robot,
+                radii=s.plant.radius,
+            ),
             static=True,
         )
         log(
             self.path("arena", "paths"),
-            rr.LineStrips2D.from_fields(colors=self.colors, radii=0.05),
+            rr.LineStrips2D.from_fields(colors=self.colors, radii=0.05 if self.per_robot else 0.02),
             static=True,
         )
-        log(self.path("arena", "v_ref"), rr.Arrows2D.from_fields(colors=self.colors), static=True)
-        dark = (self.colors * 0.6).astype(np.uint8)
-        log(self.path("arena", "force"), rr.Arrows2D.from_fields(colors=dark), static=True)
+        if self.per_robot:
+            log(
+                self.path("arena", "v_ref"),
+                rr.Arrows2D.from_fields(colors=self.colors),
+                static=True,
+            )
+            dark = (self.colors * 0.6).astype(np.uint8)
+            log(self.path("arena", "force"), rr.Arrows2D.from_fields(colors=dark), static=True)
 
     def _log_reference_geometry(self) -> None:
-        """The target and its deploy circle, the obstacles and their repulsive regions, and the
-        desired formation."""
+        """The target and its deploy circle, the obstacles and their repulsive regions, the
+        desired formation, and their labels (outside the objects, with leader lines)."""
         import rerun as rr
 
         log, s = self._stream.log, self.scenario
         tgt, deploy = self.target, s.target.deploy_distance
         log(
             self.path("arena", "target"),
-            rr.Points2D([tgt], radii=0.3, colors=[palette.TARGET], labels=["target"]),
+            rr.Points2D([tgt], radii=0.3, colors=[palette.TARGET]),
             static=True,
         )
         log(
             self.path("arena", "target", "deploy_distance"),
-            rr.Ellipses2D(
-                centers=[tgt],
-                half_sizes=[[deploy, deploy]],
-                colors=[palette.TARGET],
-                labels=[f"deploy distance {deploy:g} m"],
-            ),
+            rr.Ellipses2D(centers=[tgt], half_sizes=[[deploy, deploy]], colors=[palette.TARGET]),
             static=True,
         )
+        d_des = s.formation.desired_distance
+        start = np.asarray(s.robots.initial, float).mean(axis=0)
+        triangle = _triangle(tgt, d_des, start)
+        log(
+            self.path("arena", "formation"),
+            rr.LineStrips2D([triangle], colors=[palette.FORMATION], radii=0.03),
+            static=True,
+        )
+        # Labels: the target's below its deploy circle, the formation's above the triangle, an
+        # obstacle's above its repulsive circle, each joined to its object by a leader line.
+        reach = max(deploy, d_des / math.sqrt(3.0))
+        anchors = [tgt - [0.0, deploy], triangle[np.argmax(triangle[:3, 1])]]
+        spots = [tgt - [0.0, reach + LABEL_GAP], tgt + [0.0, reach + LABEL_GAP]]
+        texts = [f"target, deploy r = {deploy:g} m", f"desired formation, side {d_des:g} m"]
+        colors = [palette.TARGET, palette.FORMATION]
         m = len(self.obstacles)
         if m:
             log(
@@ -238,7 +314,6 @@ class RunLogger:
                     self.obstacles,
                     radii=[o.radius for o in s.obstacles],
                     colors=[palette.OBSTACLE] * m,
-                    labels=[f"obstacle {j}" for j in range(m)],
                 ),
                 static=True,
             )
@@ -250,59 +325,99 @@ class RunLogger:
                 ),
                 static=True,
             )
-        d_des = s.formation.desired_distance
-        start = np.asarray(s.robots.initial, float).mean(axis=0)
+            for j, o in enumerate(self.obstacles):
+                anchors.append(o + [0.0, r])
+                spots.append(o + [0.0, r + LABEL_GAP])
+                texts.append(f"obstacle {j}, repulsive r = {r:g} m")
+                colors.append(palette.OBSTACLE)
         log(
-            self.path("arena", "formation"),
-            rr.LineStrips2D(
-                [_triangle(tgt, d_des, start)],
-                colors=[palette.FORMATION],
-                radii=0.03,
-                labels=[f"desired formation: side d_des = {d_des:g} m"],
-            ),
+            self.path("arena", "labels"),
+            rr.Points2D(spots, radii=0.0, colors=colors, labels=texts, show_labels=True),
+            static=True,
+        )
+        leaders = [np.stack([a, p]) for a, p in zip(anchors, spots, strict=True)]
+        log(
+            self.path("arena", "labels", "leaders"),
+            rr.LineStrips2D(leaders, colors=colors, radii=0.02),
             static=True,
         )
 
+    def _series_colors(self, count: int) -> np.ndarray:
+        """Colours of ``count`` aggregate series: shades of the run's family (family 0 alone)."""
+        return palette.family_rgbs(self.family or 0, count)
+
     def _log_series_styles(self) -> None:
-        """Names and colours of the time series' lines (robots, pairs, reference lines)."""
+        """Names (with units) and colours of the time series' lines."""
         import rerun as rr
 
-        s, name, n = self.scenario, self.name, self.n_robots
-        robots = [f"{name} robot {i}" for i in range(n)]
+        s, n = self.scenario, self.n_robots
 
         def lines(path, names, colors):
             self._stream.log(path, rr.SeriesLines(names=names, colors=colors), static=True)
 
-        lines(self.path("speed"), robots, self.colors)
-        lines(self.path("force"), robots, self.colors)
+        def per_robot(entity: str) -> None:
+            unit = UNITS.get(entity, "m")
+            if self.per_robot:
+                names = [f"{self.name} robot {i} [{unit}]" for i in range(n)]
+                lines(self.path(entity), names, self.colors)
+            else:
+                agg = AGGREGATES[entity]
+                names = [f"{self.name} {a} of {n} robots [{unit}]" for a in agg]
+                lines(self.path(entity), names, self._series_colors(len(agg)))
+
+        per_robot("speed")
+        per_robot("force")
         d = self.path("distance")
-        lines(f"{d}/robot_target", robots, self.colors)
+        per_robot("distance/robot_target")
         deploy = s.target.deploy_distance
         lines(
             f"{d}/robot_target/deploy_distance",
-            [f"{name} deploy distance {deploy:g} m"],
+            [f"{self.name} deploy distance {deploy:g} m"],
             [palette.REFERENCE],
         )
         if len(self.obstacles):
-            lines(f"{d}/robot_obstacle", robots, self.colors)
+            per_robot("distance/robot_obstacle")
             lines(
                 f"{d}/robot_obstacle/d_lim_obstacle",
-                [f"{name} repulsive radius {s.field.d_lim_obstacle:g} m"],
+                [f"{self.name} repulsive radius {s.field.d_lim_obstacle:g} m"],
                 [palette.REFERENCE],
             )
-        if len(self._iu):
-            pair_names = [f"{name} robot {i}-{j}" for i, j in zip(self._iu, self._ju, strict=True)]
-            n_pairs = len(self._iu)
-            # Pairs walk the palette backwards, so they rarely share a colour with a robot.
-            pair_colors = _palette_colors(-1 - self.index * n_pairs, n_pairs, step=-1)
-            lines(f"{d}/robot_robot", pair_names, pair_colors)
+        if n > 1:
+            if self.per_pair:
+                pairs = zip(self._iu, self._ju, strict=True)
+                names = [f"{self.name} robots {i}-{j} [m]" for i, j in pairs]
+                # Pairs are shades of the run's own hue (family 0 alone), darker than the robots.
+                colors = palette.family_rgbs(self.family or 0, len(self._iu) + 1)[1:]
+                lines(f"{d}/robot_robot", names, colors)
+            else:
+                agg = AGGREGATES["distance/robot_robot"]
+                names = [f"{self.name} {a} of {n} robots [m]" for a in agg]
+                lines(f"{d}/robot_robot", names, self._series_colors(len(agg)))
             d_des = s.formation.desired_distance
-            lines(f"{d}/robot_robot/desired", [f"{name} d_des {d_des:g} m"], [palette.REFERENCE])
-        lines(self.path("phase"), [f"{name} phase (0 gathering .. 4 deployed)"], [self.colors[0]])
+            lines(
+                f"{d}/robot_robot/desired", [f"{self.name} d_des {d_des:g} m"], [palette.REFERENCE]
+            )
+        lines(
+            self.path("phase"),
+            [f"{self.name} phase (0 gathering .. 4 deployed)"],
+            self._series_colors(1),
+        )
+
+    def _log_phase_styles(self) -> None:
+        """One colour per phase in the phase lane (``palette.PHASES``)."""
+        import rerun as rr
+
+        from mjswarm.analysis.phases import PHASE_NAMES
+
+        self._stream.log(
+            self.path("phase_name"),
+            rr.StateConfiguration(values=list(PHASE_NAMES), colors=palette.PHASES),
+            static=True,
+        )
 
     # --- streaming ------------------------------------------------------------------------------
-    def _sample_indices(self, lo: int, hi: int, total: int) -> np.ndarray:
-        e = self.every
+    def _sample_indices(self, lo: int, hi: int, total: int, every: int | None = None) -> np.ndarray:
+        e = self.every if every is None else every
         ks = np.arange(-(-lo // e) * e, hi, e)
         if hi == total and total > 0 and (total - 1) % e != 0:
             ks = np.append(ks, total - 1)
@@ -311,27 +426,34 @@ class RunLogger:
     def on_chunk(self, traj: Trajectory, lo: int, hi: int) -> None:
         """Log samples ``lo:hi`` of ``traj`` (final values) and any new collisions."""
         lo = max(lo, self._done)
+        total = len(traj.t)
+        if self._arena_every is None:
+            self._arena_every = self.arena_every(total)
         if hi > lo:
-            ks = self._sample_indices(lo, hi, len(traj.t))
+            ks = self._sample_indices(lo, hi, total, self._arena_every)
             if len(ks):
-                self._log_samples(traj, ks)
+                self._log_arena(traj, ks)
+            ks = self._sample_indices(lo, hi, total)
+            if len(ks):
+                self._log_sample_scalars(traj, ks)
+                self._last_logged = float(traj.t[ks[-1]])
             self._done = hi
         self._log_collisions(traj)
 
-    def _log_samples(self, traj: Trajectory, ks: np.ndarray) -> None:
+    def _log_arena(self, traj: Trajectory, ks: np.ndarray) -> None:
+        """Positions, path segments and (up to ``PER_ROBOT_MAX`` robots) arrows of samples
+        ``ks``: one batch of ``N`` per row and entity."""
         import rerun as rr
 
         send = self._stream.send_columns
         n, n_rows = self.n_robots, len(ks)
-        t = traj.t[ks]
-        idx = _indexes(t, ks)
+        idx = _indexes(traj.t[ks])
         per_row = np.full(n_rows, n)
         pos = traj.pos[ks]
         prev = np.concatenate(
             [pos[:1] if self._prev_pos is None else self._prev_pos[None], pos[:-1]]
         )
         self._prev_pos = pos[-1].copy()
-        self._last_logged = (float(t[-1]), int(ks[-1]))
         flat = pos.reshape(-1, 2)
         send(
             self.path("arena", "robots"),
@@ -342,6 +464,8 @@ class RunLogger:
         send(
             self.path("arena", "paths"), idx, rr.LineStrips2D.columns(strips=seg).partition(per_row)
         )
+        if not self.per_robot:
+            return
         v_ref, u = traj.v_ref[ks], traj.u[ks]
         send(
             self.path("arena", "v_ref"),
@@ -357,37 +481,51 @@ class RunLogger:
                 origins=flat, vectors=(u * FORCE_ARROW_SCALE).reshape(-1, 2)
             ).partition(per_row),
         )
-        self._log_sample_scalars(traj, ks, idx)
 
-    def _log_sample_scalars(self, traj: Trajectory, ks: np.ndarray, idx: list) -> None:
+    def _aggregate(self, entity: str, values: np.ndarray) -> np.ndarray:
+        """``values`` ``(K, N)`` as they are logged: per robot, or the entity's aggregates."""
+        if self.per_robot:
+            return values
+        ops = {"min": np.min, "mean": np.mean, "max": np.max}
+        return np.stack([ops[a](values, axis=1) for a in AGGREGATES[entity]], axis=1)
+
+    def _log_sample_scalars(self, traj: Trajectory, ks: np.ndarray) -> None:
         """Speeds, forces and distances of samples ``ks``, with their reference lines."""
         import rerun as rr
 
         send, n_rows, pos = self._stream.send_columns, len(ks), traj.pos[ks]
+        idx = _indexes(traj.t[ks])
 
-        def scalars(path: str, values: np.ndarray) -> None:
+        def scalars(entity: str, values: np.ndarray) -> None:
             width = values.shape[1]
             col = rr.Scalars.columns(scalars=values.ravel()).partition(np.full(n_rows, width))
-            send(path, idx, col)
+            send(self.path(entity), idx, col)
 
-        scalars(self.path("speed"), _norm(traj.vel[ks]))
-        scalars(self.path("force"), _norm(traj.u[ks]))
-        d, s = self.path("distance"), self.scenario
-        scalars(f"{d}/robot_target", _norm(pos - self.target))
+        scalars("speed", self._aggregate("speed", _norm(traj.vel[ks])))
+        scalars("force", self._aggregate("force", _norm(traj.u[ks])))
+        s = self.scenario
+        rt = "distance/robot_target"
+        scalars(rt, self._aggregate(rt, _norm(pos - self.target)))
         ends = np.array([0, n_rows - 1]) if n_rows > 1 else np.array([0])
-        ref_idx = _indexes(traj.t[ks][ends], ks[ends])
+        ref_idx = _indexes(traj.t[ks][ends])
 
-        def reference(path: str, value: float) -> None:
-            send(path, ref_idx, rr.Scalars.columns(scalars=np.full(len(ends), value)))
+        def reference(entity: str, value: float) -> None:
+            send(self.path(entity), ref_idx, rr.Scalars.columns(scalars=np.full(len(ends), value)))
 
-        reference(f"{d}/robot_target/deploy_distance", s.target.deploy_distance)
+        reference(f"{rt}/deploy_distance", s.target.deploy_distance)
         if len(self.obstacles):
+            ro = "distance/robot_obstacle"
             d_ro = _norm(pos[:, :, None, :] - self.obstacles[None, None]).min(axis=2)
-            scalars(f"{d}/robot_obstacle", d_ro)
-            reference(f"{d}/robot_obstacle/d_lim_obstacle", s.field.d_lim_obstacle)
-        if len(self._iu):
-            scalars(f"{d}/robot_robot", _norm(pos[:, self._iu] - pos[:, self._ju]))
-            reference(f"{d}/robot_robot/desired", s.formation.desired_distance)
+            scalars(ro, self._aggregate(ro, d_ro))
+            reference(f"{ro}/d_lim_obstacle", s.field.d_lim_obstacle)
+        if self.n_robots > 1:
+            rr_ = "distance/robot_robot"
+            if self.per_pair:
+                scalars(rr_, _norm(pos[:, self._iu] - pos[:, self._ju]))
+            else:
+                nn = nearest_neighbour(pos)
+                scalars(rr_, np.stack([nn.min(axis=1), nn.mean(axis=1)], axis=1))
+            reference(f"{rr_}/desired", s.formation.desired_distance)
 
     def _log_collisions(self, traj: Trajectory) -> None:
         new = traj.collisions[self._n_collisions :]
@@ -401,11 +539,10 @@ class RunLogger:
     def _send_events(self, times: np.ndarray, texts: list[str], levels: list[str]) -> None:
         import rerun as rr
 
-        steps = np.rint(times / self.scenario.timestep).astype(np.int64)
         self._stream.send_columns(
             self.path("events"),
-            _indexes(times, steps),
-            rr.TextLog.columns(text=texts, level=levels),
+            _indexes(times),
+            rr.TextLog.columns(text=[f"[{self.name}] {t}" for t in texts], level=levels),
         )
 
     # --- end ------------------------------------------------------------------------------------
@@ -454,25 +591,19 @@ class RunLogger:
         )
         if not len(ks):
             return
-        idx = _indexes(traj.t[ks], ks)
         self._stream.send_columns(
-            self.path("phase"), idx, rr.Scalars.columns(scalars=labels[ks].astype(float))
+            self.path("phase"),
+            _indexes(traj.t[ks]),
+            rr.Scalars.columns(scalars=labels[ks].astype(float)),
         )
         starts = np.concatenate([[0], change])
         self._stream.send_columns(
             self.path("phase_name"),
-            _indexes(traj.t[starts], starts),
+            _indexes(traj.t[starts]),
             rr.StateChange.columns(state=[PHASE_NAMES[labels[k]] for k in starts]),
         )
 
     def fail(self, error: BaseException | str) -> None:
         """Log a run that stopped early (e.g. a ``SimulationError``) as an ERROR event at the
         last logged sample."""
-        import rerun as rr
-
-        t, k = self._last_logged
-        self._stream.send_columns(
-            self.path("events"),
-            _indexes(np.array([t]), np.array([k])),
-            rr.TextLog.columns(text=[f"run failed: {error}"], level=["ERROR"]),
-        )
+        self._send_events(np.array([self._last_logged]), [f"run failed: {error}"], ["ERROR"])

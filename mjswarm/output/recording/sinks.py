@@ -20,8 +20,9 @@ import uuid
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mjswarm.output.recording.blueprint import default_blueprint
+from mjswarm.output.recording.blueprint import bounds, default_blueprint
 from mjswarm.output.recording.logger import RunLogger
+from mjswarm.output.recording.scale import log_scale
 
 if TYPE_CHECKING:
     from mjswarm.scenarios.config import Scenario
@@ -164,7 +165,10 @@ class Recording:
         connect: URL of a running viewer or ``rerun --serve-grpc`` proxy, such as
             ``rerun+http://127.0.0.1:9876/proxy``; it must be listening already.
         viewer: spawn a local viewer (bound to 127.0.0.1) and stream to it. Needs a display.
-        application_id: rerun's application id (recordings of one id share blueprints).
+        application_id: rerun's application id. The viewer keeps one active blueprint per
+            application id, so two files of one id open with the layout of the first one
+            opened; the default, ``mjswarm-<first 8 hex digits of the recording id>``, gives
+            every recording its own (pass a fixed id to share one layout on purpose).
 
     Raises:
         ValueError: no sink given, a bad path or URL.
@@ -178,7 +182,7 @@ class Recording:
         rrd: str | os.PathLike | None = None,
         connect: str | None = None,
         viewer: bool = False,
-        application_id: str = "mjswarm",
+        application_id: str | None = None,
     ):
         if rrd is None and connect is None and not viewer:
             raise ValueError(
@@ -191,7 +195,9 @@ class Recording:
 
         self.path = path
         self.urls = tuple(urls)
-        self.stream = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
+        recording_id = uuid.uuid4()
+        self.application_id = application_id or f"mjswarm-{recording_id.hex[:8]}"
+        self.stream = rr.RecordingStream(self.application_id, recording_id=recording_id)
         sinks = []
         if path is not None:
             sinks.append(rr.FileSink(str(path)))
@@ -242,6 +248,10 @@ class Recording:
             raise ValueError(f"run name {name!r} is already used in this recording")
         logger = RunLogger(self, name, scenario, index=len(self._runs), every=every)
         self._runs.append(logger)
+        if len(self._runs) > 1:  # several runs: one colour family each (the first one too)
+            for run in self._runs if len(self._runs) == 2 else [logger]:
+                run.set_family(run.index)
+        log_scale(self.stream, *bounds(self._runs))
         self.stream.send_blueprint(
             default_blueprint(self._runs), make_active=True, make_default=True
         )
