@@ -499,3 +499,90 @@ def test_view_cli_without_display_or_file(tmp_path, monkeypatch, capsys):
     assert args.func(args) == 2
     err = capsys.readouterr().err
     assert "no display" in err and err.count("\n") == 1
+
+
+# --- large swarms ------------------------------------------------------------------------------
+
+
+def _synthetic_run(n: int, duration: float = 4.0, dt: float = 0.001) -> RunResult:
+    """A finished run of ``n`` robots on a ``sqrt(n)`` grid 3 m apart, each moving at its own
+    constant velocity (no simulation: the recording's work alone)."""
+    from dataclasses import replace
+
+    from mjswarm.scenarios.config import Robots
+
+    base = load_scenario("paper")
+    side = int(np.ceil(np.sqrt(n)))
+    start = np.array([[3.0 * (i % side), 3.0 * (i // side)] for i in range(n)]) - 40.0
+    scenario = replace(
+        base, robots=Robots(initial=tuple(map(tuple, start))), duration=duration, timestep=dt
+    )
+    t = np.arange(round(duration / dt) + 1) * dt
+    rng = np.random.default_rng(1)
+    vel = rng.uniform(-0.5, 0.5, size=(n, 2))
+    pos = start[None] + t[:, None, None] * vel[None]
+    vels = np.broadcast_to(vel, pos.shape).copy()
+    traj = Trajectory(t=t, pos=pos, vel=vels, v_ref=vels, u=np.zeros_like(pos))
+    from scipy.spatial.distance import pdist
+
+    from mjswarm.analysis.phases import Phases
+
+    last = pos[-1]  # (the phase detector's (T, N, N) arrays would not fit at N = 1000)
+    phases = Phases(
+        None, None, None, None, None, (), min_robot_robot=float(pdist(last).min()),
+        min_robot_obstacle=float(np.linalg.norm(pos - scenario.obstacles[0].position, axis=-1)
+                                 .min()),
+        final_robot_target=np.linalg.norm(last - scenario.target.position, axis=-1),
+        final_robot_robot=pdist(last),
+    )  # fmt: skip
+    return RunResult(scenario, traj, phases, 0.0)
+
+
+def _record(result: RunResult, path) -> dict[str, list]:
+    with Recording(rrd=path) as rec:
+        rec.run_logger("swarm", result.scenario).finish(result)
+    return read_rrd(path)
+
+
+def test_large_swarm_recording_stays_bounded(tmp_path):
+    """1000 robots: one Points2D batch per row, the arena thinned to MAX_ARENA_POINTS, min /
+    mean / max series instead of 1000 lines, no labels, no arrows; the entities are those of
+    a 13-robot run (they do not grow with N)."""
+    big, small = _synthetic_run(1000), _synthetic_run(13)
+    chunks = _record(big, tmp_path / "big.rrd")
+    assert set(chunks) == set(_record(small, tmp_path / "small.rrd"))
+    assert not {e for e in chunks if "v_ref" in e or "force" in e.split("/")[-1:] and "arena" in e}
+    traj = big.trajectory
+    total = len(traj.t)  # 4001 samples
+    stride = max(10, -(-total // (recording.MAX_ARENA_POINTS // 1000)))  # 10 ms or 1000 rows
+    _, k, rows = temporal(chunks, "/runs/swarm/arena/robots", "Points2D:positions")
+    np.testing.assert_array_equal(k, expected_steps(total, stride))
+    assert len(k) * 1000 <= recording.MAX_ARENA_POINTS
+    np.testing.assert_array_equal(np.asarray(rows, np.float32), traj.pos[k].astype(np.float32))
+    batches = [b for s, b in chunks["/runs/swarm/arena/robots"] if not s]
+    assert len(batches) <= 2  # batched: a few chunks, not one entity or message per robot
+    colors = static_value(chunks, "/runs/swarm/arena/robots", "Points2D:colors")
+    assert len(colors) == 1000  # per-robot colours of the palette
+    assert "Points2D:labels" not in {c for _, b in chunks["/runs/swarm/arena/robots"]
+                                     for c in b.schema.names}  # fmt: skip
+    # Aggregates, checked against an independent calculation.
+    ks = expected_steps(total, 10)
+    d = np.linalg.norm(traj.pos[ks] - np.asarray(big.scenario.target.position), axis=-1)
+    _, _, rows = temporal(chunks, "/runs/swarm/distance/robot_target", "Scalars:scalars")
+    np.testing.assert_allclose(rows, np.stack([d.min(1), d.mean(1), d.max(1)], 1), rtol=1e-12)
+    _, _, rows = temporal(chunks, "/runs/swarm/distance/robot_robot", "Scalars:scalars")
+    sep = []
+    for p in traj.pos[ks[:: len(ks) // 4]]:  # brute force on a few rows
+        dd = np.linalg.norm(p[:, None] - p[None], axis=-1)
+        np.fill_diagonal(dd, np.inf)
+        sep.append([dd.min(), dd.min(axis=1).mean()])
+    np.testing.assert_allclose(np.asarray(rows)[:: len(ks) // 4], sep, rtol=1e-12)
+    names = static_value(chunks, "/runs/swarm/speed", "SeriesLines:names")
+    assert names == ["swarm mean of 1000 robots [m/s]", "swarm max of 1000 robots [m/s]"]
+    # The file stays small: the arena holds <= MAX_ARENA_POINTS points (positions + segments).
+    summary = static_value(chunks, "/runs/swarm/summary", "TextDocument:text")[0]
+    assert len(summary) < 5000  # 499 500 pair distances as count / min / mean / max
+    data = json.loads(summary.split("```json\n")[1].split("\n```")[0])
+    assert data["final_robot_robot"]["count"] == 499_500
+    size = (tmp_path / "big.rrd").stat().st_size
+    assert size < 3 * recording.MAX_ARENA_POINTS * 4 * 2 * 1.5  # 3 float32 pairs / point + 50 %

@@ -158,6 +158,26 @@ def _scenario_markdown(name: str, s: Scenario) -> str:
     )
 
 
+def _short_lists(summary: dict) -> dict:
+    """The summary with every list longer than ``PER_ROBOT_MAX`` (per-robot or per-pair
+    distances of a large swarm: 499 500 pairs at 1000 robots) given as its count, min, mean and
+    max, so that the summary document stays a page."""
+
+    def short(v):
+        if isinstance(v, dict):
+            return {k: short(x) for k, x in v.items()}
+        if (
+            isinstance(v, list)
+            and len(v) > PER_ROBOT_MAX
+            and all(isinstance(x, int | float) for x in v)
+        ):
+            a = np.asarray(v, dtype=float)
+            return {"count": len(v), "min": a.min(), "mean": a.mean(), "max": a.max()}
+        return v
+
+    return short(summary)
+
+
 class RunLogger:
     """Logs one run under ``runs/<name>`` (see the module docstring for the entities).
 
@@ -569,7 +589,7 @@ class RunLogger:
         summary = result.summary()
         text = (
             f"# Run {self.name}\n\n```\n{format_summary(summary)}\n```\n\n"
-            f"```json\n{json.dumps(summary, indent=1)}\n```\n"
+            f"```json\n{json.dumps(_short_lists(summary), indent=1)}\n```\n"
         )
         self._stream.log(
             self.path("summary"),
