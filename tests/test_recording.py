@@ -78,7 +78,8 @@ def temporal(
 
 
 def static_value(chunks, entity: str, component: str):
-    for static, batch in chunks[entity]:
+    """The last static value logged (static data: the last write holds)."""
+    for static, batch in reversed(chunks[entity]):
         if static and component in batch.schema.names:
             return batch.column(component).to_pylist()[-1]
     raise KeyError(f"{entity}:{component} not logged statically")
@@ -307,6 +308,19 @@ def test_two_runs_share_one_recording(tmp_path):
         np.testing.assert_array_equal(k, ks)  # the same timeline for both runs
         np.testing.assert_array_equal(np.asarray(rows, np.float32), traj.pos[ks].astype(np.float32))
     assert not np.array_equal(results["pid"].trajectory.u, results["smc"].trajectory.u)
+    # One colour family per run (the first run re-styled when the second arrived): the robots
+    # and their series are shades of one hue, different per run; phases have distinct colours.
+    from mjswarm import palette
+
+    def rgb(packed):  # rerun stores colours as 0xRRGGBBAA
+        return [[(c >> 24) & 255, (c >> 16) & 255, (c >> 8) & 255] for c in packed]
+
+    for r, kind in enumerate(("pid", "smc")):
+        want = palette.family_rgbs(r, 3).tolist()
+        assert rgb(static_value(chunks, f"/runs/{kind}/arena/robots", "Points2D:colors")) == want
+        assert rgb(static_value(chunks, f"/runs/{kind}/speed", "SeriesLines:colors")) == want
+    phase_colors = rgb(static_value(chunks, "/runs/pid/phase_name", "StateConfiguration:colors"))
+    assert len({tuple(c) for c in phase_colors}) == 5
     # One blueprint per added run; the last one sent (the active one) shows both runs.
     both = [
         bp
@@ -586,3 +600,16 @@ def test_large_swarm_recording_stays_bounded(tmp_path):
     assert data["final_robot_robot"]["count"] == 499_500
     size = (tmp_path / "big.rrd").stat().st_size
     assert size < 3 * recording.MAX_ARENA_POINTS * 4 * 2 * 1.5  # 3 float32 pairs / point + 50 %
+
+
+def test_metre_grid():
+    from mjswarm.output.recording import scale
+
+    assert [scale.grid_spacing(w) for w in (0.5, 11, 13, 50, 61, 400)] == [0.05, 1, 2, 5, 10, 50]
+    spacing, lines, spots, texts = scale.grid([-12.3, 40.0], [-7.0, 9.5])
+    assert spacing == 5.0
+    xs = sorted({float(line[0, 0]) for line in lines if line[0, 0] == line[1, 0]})
+    assert xs == [-10.0, -5.0, 0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0]
+    x_labels = [t for t in texts if t.startswith("x ")]
+    assert len(x_labels) <= scale.MAX_LABELS and "x 0 m" in x_labels
+    assert all(-12.3 <= x <= 40.0 and -7.0 <= y <= 9.5 for x, y in spots)

@@ -66,7 +66,8 @@ def duration(runs: list[RunLogger]) -> float:
 def view_title(run: RunLogger, n_runs: int) -> str:
     """The arena view's title: the run, its field/controller and (several runs) its colours."""
     s = run.scenario
-    what = f"{run.name}: {s.field.kind} + {s.controller.kind}"
+    kinds = f"{s.field.kind} + {s.controller.kind}"
+    what = kinds if run.name == f"{s.field.kind}_{s.controller.kind}" else f"{run.name}: {kinds}"
     if n_runs > 1:
         what += f" ({palette.FAMILY_NAMES[run.index % len(palette.FAMILY_NAMES)]})"
     return f"{what}, x-y [m]"
