@@ -57,7 +57,7 @@ Decimation: samples ``k`` with ``k % every == 0`` and the last sample are logged
 paper's 1 ms), which keeps an 80 s paper run at about 4 MB (``every=1``, every sample: about
 40 MB). The arena entities (points, paths, arrows) are thinned further where a run would give
 more than ``MAX_PATH_POINTS`` points per robot or ``MAX_ARENA_POINTS`` points in all: at 1000
-robots an 80 s run keeps 1000 arena samples (one per 80 ms), so the file and the viewer's work
+robots an 80 s run keeps 200 arena samples (one per 0.4 s), so the file and the viewer's work
 stay bounded. Events keep their exact times; the phase series also has the samples on either
 side of each change, so its steps are exact.
 
@@ -89,7 +89,9 @@ FORCE_ARROW_SCALE = 0.5  # [m/N] a force arrow's length per newton
 PER_ROBOT_MAX = 12  # robots: above, aggregate series, no robot labels, no arrows
 PER_PAIR_MAX = 4  # robots (6 pairs): above, min separation / mean nearest neighbour per row
 MAX_PATH_POINTS = 10_000  # arena samples per robot at most
-MAX_ARENA_POINTS = 1_000_000  # arena samples x robots at most, per run
+MAX_ARENA_POINTS = 200_000  # arena samples x robots at most, per run. Measured at 1000 robots
+# under lavapipe (software Vulkan) on a loaded 2-core machine: 10^6 took > 15 s a frame, 2 x 10^5
+# 8-9 s; a GPU viewer is far faster, but the cap keeps the file (6 MB for 80 s) and work bounded.
 LABEL_GAP = 2.0  # [m] between a reference object's edge and its label
 AGGREGATES = {  # entity -> names of its aggregate series (above PER_ROBOT_MAX / PER_PAIR_MAX)
     "speed": ("mean", "max"),
