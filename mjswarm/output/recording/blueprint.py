@@ -124,7 +124,9 @@ def default_blueprint(runs: list[RunLogger]) -> rrb.Blueprint:
             plot_legend=rrb.PlotLegend(visible=False),
         )
 
-    key = "colours as in the arena" if all(r.per_robot for r in runs) else "min/mean/max"
+    key = "colours as in the arena" if k == 1 else "one hue per run, as in the arena titles"
+    if not all(r.per_robot for r in runs):
+        key = "min/mean/max"
     right = [series(f"robot-target distance [m]; grey: deploy distance; {key}", "distance",
                     "robot_target")]  # fmt: skip
     if any(len(r.obstacles) for r in runs):
