@@ -58,22 +58,28 @@ def view_queries(bp) -> set[str]:
     return out
 
 
-def temporal(chunks, entity: str, component: str) -> tuple[np.ndarray, np.ndarray, list]:
-    """(sim_time [ns], step, values per row) of a temporal component, sorted by step."""
-    times, steps, values = [], [], []
+def temporal(
+    chunks, entity: str, component: str, dt: float = 0.001
+) -> tuple[np.ndarray, np.ndarray, list]:
+    """(sim_time [ns], sample index k = t / dt, values per row) of a temporal component, sorted
+    by time (``sim_time`` is the only timeline)."""
+    times, values = [], []
     for static, batch in chunks[entity]:
         if static or component not in batch.schema.names:
             continue
+        assert [n for n in batch.schema.names if not n.startswith(("rerun.", "Row", "_"))
+                and ":" not in n] == ["sim_time"]  # fmt: skip
         times.append(batch.column("sim_time").cast(pa.int64()).to_numpy())
-        steps.append(batch.column("step").to_numpy())
         values.extend(batch.column(component).to_pylist())
-    t, k = np.concatenate(times), np.concatenate(steps)
-    order = np.argsort(k, kind="stable")
-    return t[order], k[order], [values[i] for i in order]
+    t = np.concatenate(times)
+    order = np.argsort(t, kind="stable")
+    k = np.rint(t[order] / (dt * NS)).astype(np.int64)
+    return t[order], k, [values[i] for i in order]
 
 
 def static_value(chunks, entity: str, component: str):
-    for static, batch in chunks[entity]:
+    """The last static value logged (static data: the last write holds)."""
+    for static, batch in reversed(chunks[entity]):
         if static and component in batch.schema.names:
             return batch.column(component).to_pylist()[-1]
     raise KeyError(f"{entity}:{component} not logged statically")
@@ -139,11 +145,7 @@ def test_positions_and_timelines_equal_the_trajectory(paper12):
     strips = np.asarray(strips, dtype=np.float32)  # (K, N, 2 points, 2)
     np.testing.assert_array_equal(strips[1:, :, 0], strips[:-1, :, 1])
     np.testing.assert_array_equal(strips[:, :, 1], traj.pos[ks].astype(np.float32))
-    assert static_value(chunks, "/runs/pid/arena/robots", "Points2D:labels") == [
-        "pid robot 0",
-        "pid robot 1",
-        "pid robot 2",
-    ]
+    assert static_value(chunks, "/runs/pid/arena/robots", "Points2D:labels") == ["0", "1", "2"]
 
 
 def test_streamed_chunk_by_chunk(paper12):
@@ -191,10 +193,10 @@ def test_phases_and_events_equal_the_run(paper12):
     kinds = [e.kind for e in phases.events]
     assert kinds == ["gathering_end", "obstacle_start"]  # this run's phase changes
     logged = events(chunks, "/runs/pid/events")
-    assert [(t, text.split(":")[0], lvl) for t, text, lvl in logged] == [
+    assert [(t, text.removeprefix("[pid] ").split(":")[0], lvl) for t, text, lvl in logged] == [
         (round(e.time * NS), e.kind, "INFO") for e in phases.events
     ]
-    assert [text for _, text, _ in logged] == [f"{e.kind}: {e.detail}" for e in phases.events]
+    assert [text for _, text, _ in logged] == [f"[pid] {e.kind}: {e.detail}" for e in phases.events]
     _, k, rows = temporal(chunks, "/runs/pid/phase", "Scalars:scalars")
     labels = phase_at(phases, traj.t)
     np.testing.assert_array_equal(np.ravel(rows), labels[k])
@@ -226,32 +228,65 @@ def test_metadata_and_reference_geometry(paper12):
     sides = np.linalg.norm(np.diff(tri, axis=0), axis=1)
     np.testing.assert_allclose(sides, 5.0, rtol=1e-6)  # the desired triangle, side d_des
     np.testing.assert_allclose(tri[:3].mean(axis=0), s.target.position, atol=1e-5)
-    label = static_value(chunks, "/runs/pid/arena/formation", "LineStrips2D:labels")
-    assert label == ["desired formation: side d_des = 5 m"]
+    labels = static_value(chunks, "/runs/pid/arena/labels", "Points2D:labels")
+    assert labels == [
+        "target, deploy r = 2.88 m",
+        "desired formation, side 5 m",
+        "obstacle 0, repulsive r = 5.752 m",
+    ]
+    # Each label sits outside its object, LABEL_GAP beyond it, with a leader line to it.
+    spots = np.asarray(static_value(chunks, "/runs/pid/arena/labels", "Points2D:positions"))
+    gap = recording.logger.LABEL_GAP
+    target, obstacle = np.asarray(s.target.position), np.asarray(s.obstacles[0].position)
+    reach = max(2.88, 5.0 / np.sqrt(3.0))
+    np.testing.assert_allclose(spots[0], target - [0, reach + gap], rtol=1e-6)
+    np.testing.assert_allclose(spots[1], target + [0, reach + gap], rtol=1e-6)
+    np.testing.assert_allclose(spots[2], obstacle + [0, 5.752 + gap], rtol=1e-6)
+    leaders = static_value(chunks, "/runs/pid/arena/labels/leaders", "LineStrips2D:strips")
+    np.testing.assert_allclose([seg[1] for seg in leaders], spots, rtol=1e-6)
+    assert not any(
+        "labels" in batch.schema.names[0] for _, batch in chunks["/runs/pid/arena/target"]
+    )
+
+
+def blueprint_values(bp) -> dict[str, dict[str, list]]:
+    """Blueprint entity -> {component: last value} of every component logged there."""
+    out: dict[str, dict[str, list]] = defaultdict(dict)
+    for entity, items in bp.items():
+        for _, batch in items:
+            for col in batch.schema.names:
+                if ":" in col:
+                    out[entity][col] = batch.column(col).to_pylist()[-1]
+    return out
 
 
 def test_blueprint_is_stored(paper12):
-    _, path, _ = paper12
+    result, path, _ = paper12
     (bp,) = blueprints(path)
-    queries = view_queries(bp)
-    names, ranges = set(), {}
-    for entity, items in bp.items():
-        for _, batch in items:
-            cols = batch.schema.names
-            if "ViewBlueprint:display_name" in cols:
-                names.update(x[0] for x in batch.column("ViewBlueprint:display_name").to_pylist())
-            if "VisibleTimeRanges:ranges" in cols:
-                ranges[entity] = batch.column("VisibleTimeRanges:ranges").to_pylist()[-1]
-    assert {"arena (top-down, x-y [m])", "events", "phase", "speed |v| [m/s]"} <= names
+    values = blueprint_values(bp)
+    names = {v["ViewBlueprint:display_name"][0] for v in values.values()
+             if "ViewBlueprint:display_name" in v}  # fmt: skip
+    assert {"pid: elkilany2020 + pid, x-y [m]", "events", "phase", "speed |v| [m/s]"} <= names
     assert {
         "/runs/pid/arena/**",
+        "/scale/**",
         "/runs/pid/distance/robot_target/**",
         "/runs/pid/events",
-    } <= queries
-    # The path is drawn from the start up to the time cursor.
-    (entity, value), *_ = ranges.items()
-    assert "runs/pid/arena/paths" in entity
-    assert value == [{"timeline": "sim_time", "range": {"start": None, "end": 0}}]
+    } <= view_queries(bp)
+    # The time panel opens on sim_time following the data (PlayState 3), i.e. at its end.
+    panel = values["/time_panel"]
+    assert panel["TimePanelBlueprint:timeline"] == ["sim_time"]
+    assert panel["TimePanelBlueprint:play_state"] == [3]
+    # The path is drawn from the start up to the time cursor, on sim_time.
+    (trail,) = [v["VisibleTimeRanges:ranges"] for e, v in values.items()
+                if e.endswith("overrides/runs/pid/arena/paths/visualizers")]  # fmt: skip
+    assert trail == [{"timeline": "sim_time", "range": {"start": None, "end": 0}}]
+    # Every time series (and the phase lane) shows the whole run, 0 .. duration, all its data.
+    axes = [v["TimeAxis:view_range"] for e, v in values.items() if e.endswith("/TimeAxis")]
+    assert len(axes) == 6  # 5 time series + the phase lane
+    assert all(a == [{"start": 0, "end": round(result.scenario.duration * NS)}] for a in axes)
+    legends = [v["PlotLegend:visible"] for e, v in values.items() if e.endswith("/PlotLegend")]
+    assert legends == [[False]] * 5
 
 
 def test_two_runs_share_one_recording(tmp_path):
@@ -273,6 +308,19 @@ def test_two_runs_share_one_recording(tmp_path):
         np.testing.assert_array_equal(k, ks)  # the same timeline for both runs
         np.testing.assert_array_equal(np.asarray(rows, np.float32), traj.pos[ks].astype(np.float32))
     assert not np.array_equal(results["pid"].trajectory.u, results["smc"].trajectory.u)
+    # One colour family per run (the first run re-styled when the second arrived): the robots
+    # and their series are shades of one hue, different per run; phases have distinct colours.
+    from mjswarm import palette
+
+    def rgb(packed):  # rerun stores colours as 0xRRGGBBAA
+        return [[(c >> 24) & 255, (c >> 16) & 255, (c >> 8) & 255] for c in packed]
+
+    for r, kind in enumerate(("pid", "smc")):
+        want = palette.family_rgbs(r, 3).tolist()
+        assert rgb(static_value(chunks, f"/runs/{kind}/arena/robots", "Points2D:colors")) == want
+        assert rgb(static_value(chunks, f"/runs/{kind}/speed", "SeriesLines:colors")) == want
+    phase_colors = rgb(static_value(chunks, "/runs/pid/phase_name", "StateConfiguration:colors"))
+    assert len({tuple(c) for c in phase_colors}) == 5
     # One blueprint per added run; the last one sent (the active one) shows both runs.
     both = [
         bp
@@ -305,8 +353,8 @@ def test_finish_alone_logs_a_finished_run_with_collisions(tmp_path):
     _, k, rows = temporal(chunks, "/runs/late/arena/robots", "Points2D:positions")
     np.testing.assert_array_equal(k, [*range(0, 101, 7), 100])
     assert events(chunks, "/runs/late/events") == [
-        (30_500_000, "collision: robot0/body - robot1/body", "WARN"),
-        (50_000_000, "collision: robot2/body - obstacle0", "WARN"),
+        (30_500_000, "[late] collision: robot0/body - robot1/body", "WARN"),
+        (50_000_000, "[late] collision: robot2/body - obstacle0", "WARN"),
     ]
 
 
@@ -465,3 +513,103 @@ def test_view_cli_without_display_or_file(tmp_path, monkeypatch, capsys):
     assert args.func(args) == 2
     err = capsys.readouterr().err
     assert "no display" in err and err.count("\n") == 1
+
+
+# --- large swarms ------------------------------------------------------------------------------
+
+
+def _synthetic_run(n: int, duration: float = 4.0, dt: float = 0.001) -> RunResult:
+    """A finished run of ``n`` robots on a ``sqrt(n)`` grid 3 m apart, each moving at its own
+    constant velocity (no simulation: the recording's work alone)."""
+    from dataclasses import replace
+
+    from mjswarm.scenarios.config import Robots
+
+    base = load_scenario("paper")
+    side = int(np.ceil(np.sqrt(n)))
+    start = np.array([[3.0 * (i % side), 3.0 * (i // side)] for i in range(n)]) - 40.0
+    scenario = replace(
+        base, robots=Robots(initial=tuple(map(tuple, start))), duration=duration, timestep=dt
+    )
+    t = np.arange(round(duration / dt) + 1) * dt
+    rng = np.random.default_rng(1)
+    vel = rng.uniform(-0.5, 0.5, size=(n, 2))
+    pos = start[None] + t[:, None, None] * vel[None]
+    vels = np.broadcast_to(vel, pos.shape).copy()
+    traj = Trajectory(t=t, pos=pos, vel=vels, v_ref=vels, u=np.zeros_like(pos))
+    from scipy.spatial.distance import pdist
+
+    from mjswarm.analysis.phases import Phases
+
+    last = pos[-1]  # (the phase detector's (T, N, N) arrays would not fit at N = 1000)
+    phases = Phases(
+        None, None, None, None, None, (), min_robot_robot=float(pdist(last).min()),
+        min_robot_obstacle=float(np.linalg.norm(pos - scenario.obstacles[0].position, axis=-1)
+                                 .min()),
+        final_robot_target=np.linalg.norm(last - scenario.target.position, axis=-1),
+        final_robot_robot=pdist(last),
+    )  # fmt: skip
+    return RunResult(scenario, traj, phases, 0.0)
+
+
+def _record(result: RunResult, path) -> dict[str, list]:
+    with Recording(rrd=path) as rec:
+        rec.run_logger("swarm", result.scenario).finish(result)
+    return read_rrd(path)
+
+
+def test_large_swarm_recording_stays_bounded(tmp_path):
+    """1000 robots: one Points2D batch per row, the arena thinned to MAX_ARENA_POINTS, min /
+    mean / max series instead of 1000 lines, no labels, no arrows; the entities are those of
+    a 13-robot run (they do not grow with N)."""
+    big, small = _synthetic_run(1000), _synthetic_run(13)
+    chunks = _record(big, tmp_path / "big.rrd")
+    assert set(chunks) == set(_record(small, tmp_path / "small.rrd"))
+    assert not {e for e in chunks if "v_ref" in e or "force" in e.split("/")[-1:] and "arena" in e}
+    traj = big.trajectory
+    total = len(traj.t)  # 4001 samples
+    stride = max(10, -(-total // (recording.MAX_ARENA_POINTS // 1000)))  # 10 ms or 1000 rows
+    _, k, rows = temporal(chunks, "/runs/swarm/arena/robots", "Points2D:positions")
+    np.testing.assert_array_equal(k, expected_steps(total, stride))
+    assert len(k) * 1000 <= recording.MAX_ARENA_POINTS
+    np.testing.assert_array_equal(np.asarray(rows, np.float32), traj.pos[k].astype(np.float32))
+    batches = [b for s, b in chunks["/runs/swarm/arena/robots"] if not s]
+    assert len(batches) <= 2  # batched: a few chunks, not one entity or message per robot
+    colors = static_value(chunks, "/runs/swarm/arena/robots", "Points2D:colors")
+    assert len(colors) == 1000  # per-robot colours of the palette
+    assert "Points2D:labels" not in {c for _, b in chunks["/runs/swarm/arena/robots"]
+                                     for c in b.schema.names}  # fmt: skip
+    # Aggregates, checked against an independent calculation.
+    ks = expected_steps(total, 10)
+    d = np.linalg.norm(traj.pos[ks] - np.asarray(big.scenario.target.position), axis=-1)
+    _, _, rows = temporal(chunks, "/runs/swarm/distance/robot_target", "Scalars:scalars")
+    np.testing.assert_allclose(rows, np.stack([d.min(1), d.mean(1), d.max(1)], 1), rtol=1e-12)
+    _, _, rows = temporal(chunks, "/runs/swarm/distance/robot_robot", "Scalars:scalars")
+    sep = []
+    for p in traj.pos[ks[:: len(ks) // 4]]:  # brute force on a few rows
+        dd = np.linalg.norm(p[:, None] - p[None], axis=-1)
+        np.fill_diagonal(dd, np.inf)
+        sep.append([dd.min(), dd.min(axis=1).mean()])
+    np.testing.assert_allclose(np.asarray(rows)[:: len(ks) // 4], sep, rtol=1e-12)
+    names = static_value(chunks, "/runs/swarm/speed", "SeriesLines:names")
+    assert names == ["swarm mean of 1000 robots [m/s]", "swarm max of 1000 robots [m/s]"]
+    # The file stays small: the arena holds <= MAX_ARENA_POINTS points (positions + segments).
+    summary = static_value(chunks, "/runs/swarm/summary", "TextDocument:text")[0]
+    assert len(summary) < 5000  # 499 500 pair distances as count / min / mean / max
+    data = json.loads(summary.split("```json\n")[1].split("\n```")[0])
+    assert data["final_robot_robot"]["count"] == 499_500
+    size = (tmp_path / "big.rrd").stat().st_size
+    assert size < 3 * recording.MAX_ARENA_POINTS * 4 * 2 * 1.5  # 3 float32 pairs / point + 50 %
+
+
+def test_metre_grid():
+    from mjswarm.output.recording import scale
+
+    assert [scale.grid_spacing(w) for w in (0.5, 11, 13, 50, 61, 400)] == [0.05, 1, 2, 5, 10, 50]
+    spacing, lines, spots, texts = scale.grid([-12.3, 40.0], [-7.0, 9.5])
+    assert spacing == 5.0
+    xs = sorted({float(line[0, 0]) for line in lines if line[0, 0] == line[1, 0]})
+    assert xs == [-10.0, -5.0, 0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0]
+    x_labels = [t for t in texts if t.startswith("x ")]
+    assert len(x_labels) <= scale.MAX_LABELS and "x 0 m" in x_labels
+    assert all(-12.3 <= x <= 40.0 and -7.0 <= y <= 9.5 for x, y in spots)
