@@ -87,7 +87,8 @@ def _arena(run: RunLogger, n_runs: int) -> rrb.Spatial2DView:
         origin="/",
         contents=[f"/{run.path('arena')}/**", f"/{SCALE_ENTITY}/**"],
         overrides={f"/{run.path('arena', 'paths')}": trail},
-        visual_bounds=rrb.VisualBounds2D(x_range=x_range, y_range=y_range),
+        # the arena is drawn with y up (a y-flip transform), so its bounds are mirrored
+        visual_bounds=rrb.VisualBounds2D(x_range=x_range, y_range=[-y_range[1], -y_range[0]]),
     )
 
 

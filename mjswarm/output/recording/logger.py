@@ -88,6 +88,7 @@ VELOCITY_ARROW_TIME = 0.5  # [s] a v_ref arrow is the distance covered at v_ref 
 FORCE_ARROW_SCALE = 0.5  # [m/N] a force arrow's length per newton
 PER_ROBOT_MAX = 12  # robots: above, aggregate series, no robot labels, no arrows
 PER_PAIR_MAX = 4  # robots (6 pairs): above, min separation / mean nearest neighbour per row
+Y_UP = [1.0, -1.0, 1.0]  # the arena's transform in rerun: x right, y up
 MAX_PATH_POINTS = 10_000  # arena samples per robot at most
 MAX_ARENA_POINTS = 200_000  # arena samples x robots at most, per run. Measured at 1000 robots
 # under lavapipe (software Vulkan) on a loaded 2-core machine: 10^6 took > 15 s a frame, 2 x 10^5
@@ -261,6 +262,9 @@ class RunLogger:
             ),
             static=True,
         )
+        # rerun's 2-D views draw y downwards (image rows); flip the arena so y points up, as in
+        # the figures and the videos (the entities keep their true coordinates)
+        self._stream.log(self.path("arena"), rr.Transform3D(scale=Y_UP), static=True)
         self._log_robot_styles()
         self._log_reference_geometry()
         self._log_series_styles()

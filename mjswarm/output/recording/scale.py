@@ -68,6 +68,7 @@ def log_scale(stream, x_range: list[float], y_range: list[float]) -> float:
     import rerun as rr
 
     spacing, lines, spots, texts = grid(x_range, y_range)
+    stream.log(ENTITY, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)  # y up, as the arena
     stream.log(
         f"{ENTITY}/lines",
         rr.LineStrips2D(lines, colors=[palette.GRID], radii=-LINE_WIDTH, draw_order=-10.0),
