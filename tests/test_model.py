@@ -89,3 +89,205 @@ def test_models_found_and_shipped_in_wheel(tmp_path):
     for name in ("arena.xml", "robot.xml", "obstacle.xml", "target.xml"):
         assert f"mjswarm/models/{name}" in names
     assert "mjswarm/scenarios/paper.toml" in names
+
+
+# --- the add_* builder against the MjSpec.attach builder it replaced ---------------------------
+
+
+def attach_spec(scenario):
+    """The builder before issue 13 (``MjSpec.attach`` per robot), kept here as the reference."""
+    from mjswarm import palette
+    from mjswarm.sim.model import KEYFRAME, userdata_size
+
+    arena = mujoco.MjSpec.from_file(model_path("arena.xml"))
+    arena.copy_during_attach = True
+    arena.option.timestep = scenario.timestep
+    robot = mujoco.MjSpec.from_file(model_path("robot.xml"))
+    robot.body("base").mass = scenario.plant.mass
+    robot.geom("shell").size[0] = scenario.plant.radius
+    robot.body("base").pos[2] = scenario.plant.radius
+    lim = scenario.plant.max_force
+    for name in ("fx", "fy"):
+        robot.actuator(name).ctrlrange = [-lim, lim]
+    for i in range(scenario.n_robots):
+        arena.attach(robot, frame=arena.worldbody.add_frame(), prefix=f"robot{i}/")
+        arena.geom(f"robot{i}/shell").rgba = palette.rgba(palette.robot_rgb(i))
+    obstacle = mujoco.MjSpec.from_file(model_path("obstacle.xml"))
+    for j, ob in enumerate(scenario.obstacles):
+        frame = arena.worldbody.add_frame(pos=[*ob.position, 0.0])
+        arena.attach(obstacle, frame=frame, prefix=f"obstacle{j}/")
+        arena.geom(f"obstacle{j}/post").size[0] = ob.radius
+        arena.geom(f"obstacle{j}/region").size[0] = scenario.field.d_lim_obstacle
+        arena.geom(f"obstacle{j}/post").rgba = palette.rgba(palette.OBSTACLE)
+        arena.geom(f"obstacle{j}/region").rgba = palette.rgba(palette.REGION)
+    target = mujoco.MjSpec.from_file(model_path("target.xml"))
+    frame = arena.worldbody.add_frame(pos=[*scenario.target.position, 0.0])
+    arena.attach(target, frame=frame, prefix="target/")
+    for name in ("pad", "pole"):
+        arena.geom(f"target/{name}").rgba = palette.rgba(palette.TARGET)
+    arena.nuserdata = userdata_size(scenario)
+    qpos = np.asarray(scenario.robots.initial, dtype=float).ravel()
+    arena.add_key(name=KEYFRAME, qpos=qpos, qvel=np.zeros_like(qpos), ctrl=np.zeros_like(qpos))
+    return arena
+
+
+def model_differences(a: mujoco.MjModel, b: mujoco.MjModel) -> list[str]:
+    """Every field of two compiled models that differs: sizes, all arrays (bitwise, NaN equal
+    to NaN), the names buffer, and the option / statistic / visual structs."""
+    diffs = []
+
+    def compare(x, y, where, depth=0):
+        for key in dir(x):
+            value = getattr(x, key)
+            if key.startswith("_") or callable(value):
+                continue
+            other = getattr(y, key)
+            if isinstance(value, np.ndarray):
+                nan = value.dtype.kind in "fc"
+                same = value.shape == other.shape and np.array_equal(value, other, equal_nan=nan)
+            elif isinstance(value, (int, float, bytes, str)):
+                same = value == other
+            elif depth < 2 and not isinstance(value, type):  # a nested struct (opt, vis.global_)
+                compare(value, other, f"{where}{key}.", depth + 1)
+                continue
+            else:
+                continue
+            if not same:
+                diffs.append(where + key)
+
+    compare(a, b, "")
+    return diffs
+
+
+def _models(scenario):
+    from mjswarm.sim.model import build_spec, compile_spec
+
+    return compile_spec(attach_spec(scenario)), compile_spec(build_spec(scenario))
+
+
+@pytest.mark.parametrize("name", ["paper", "swarm12", "fig6a_obstacles"])
+def test_add_builder_compiles_the_attach_model_bit_for_bit(name):
+    from mjswarm.scenarios import load_scenario
+
+    old, new = _models(load_scenario(name))
+    assert model_differences(old, new) == []
+    # what the comparison covers, spelled out for the fields the engine relies on
+    assert new.nbody == old.nbody and new.njnt == old.njnt and new.nu == old.nu
+    obj = mujoco.mjtObj
+    for kind, count in [(obj.mjOBJ_BODY, new.nbody), (obj.mjOBJ_JOINT, new.njnt),
+                        (obj.mjOBJ_GEOM, new.ngeom), (obj.mjOBJ_ACTUATOR, new.nu)]:  # fmt: skip
+        names = [mujoco.mj_id2name(new, kind, i) for i in range(count)]
+        assert names == [mujoco.mj_id2name(old, kind, i) for i in range(count)]
+    for field in ("body_mass", "geom_size", "geom_rgba", "actuator_ctrlrange", "actuator_gear",
+                  "qpos0", "key_qpos", "body_pos"):  # fmt: skip
+        assert np.array_equal(getattr(new, field), getattr(old, field)), field
+    from mjswarm import palette
+
+    want = np.array(palette.rgba(palette.robot_rgb(1)), dtype=np.float32)
+    assert np.array_equal(new.geom("robot1/shell").rgba, want)
+
+
+def test_differences_are_found():
+    """The comparison is not vacuous: one changed mass, one changed colour are reported."""
+    from mjswarm.scenarios import load_scenario
+
+    old, new = _models(load_scenario("paper"))
+    new.body_mass[1] += 1e-15
+    new.geom_rgba[-1, 0] = 0.5
+    new.opt.timestep *= 2
+    assert model_differences(old, new) == ["body_mass", "geom_rgba", "opt.timestep"]
+
+
+@pytest.mark.parametrize("name", ["paper", "swarm12"])
+def test_add_builder_rolls_out_the_attach_trajectory_bitwise(name):
+    """200 steps of ``mj_step`` with the same random forces, and 200 steps of the compiled
+    closed loop (``mjswarm run``'s engine), give the same qpos on both models, bit for bit."""
+    from mjswarm.scenarios import load_scenario, with_changes
+    from mjswarm.studies.run import make_simulation
+
+    scenario = load_scenario(name)
+    old, new = _models(scenario)
+    forces = np.random.default_rng(7).uniform(-20, 20, size=(200, old.nu))  # saturates too
+    qpos = []
+    for model in (old, new):
+        data = initial_data(model)
+        rows = []
+        for u in forces:
+            data.ctrl[:] = u
+            mujoco.mj_step(model, data)
+            rows.append(data.qpos.copy())
+        qpos.append(np.array(rows))
+    assert np.array_equal(qpos[0], qpos[1]) and not np.array_equal(qpos[0][0], qpos[0][-1])
+    short = with_changes(scenario, ["duration=0.2"])
+    runs = [make_simulation(short, model=model).run() for model in (old, new)]
+    for key in ("pos", "vel", "v_ref", "u"):
+        assert np.array_equal(getattr(runs[0], key), getattr(runs[1], key)), key
+
+
+def test_add_builder_matches_attach_for_a_large_swarm_with_many_obstacles():
+    from swarms import grid_scenario
+
+    old, new = _models(grid_scenario(200, 100, seed=1))  # attach: ~20 s at 1000 robots
+    assert new.nbody == 1 + 200 + 100 + 1
+    assert model_differences(old, new) == []
+
+
+RICH_FRAGMENT = """
+<mujoco model="arm">
+  <default><default class="thin"><geom size="0.01" rgba="1 0 0 1"/></default></default>
+  <worldbody>
+    <body name="base" pos="0.1 0.2 0.3" euler="10 20 30">
+      <joint name="yaw" type="hinge" axis="0 0 1" damping="0.5" range="-90 90"/>
+      <geom name="post" type="capsule" fromto="0 0 0 0 0 1" size="0.05"/>
+      <site name="tip" pos="0 0 1" size="0.02"/>
+      <body name="link" pos="0 0 1" axisangle="1 0 0 45">
+        <inertial pos="0 0 0.2" mass="0.3" diaginertia="0.1 0.2 0.3"/>
+        <joint name="pitch" type="hinge" axis="0 1 0" armature="0.01"/>
+        <geom name="rod" class="thin" type="cylinder" size="0.02 0.4" zaxis="0 1 1"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="m1" joint="yaw" gear="3" ctrlrange="-1 1"/>
+    <position name="m2" joint="pitch" kp="50" ctrlrange="-2 2"/>
+  </actuator>
+</mujoco>
+"""
+
+
+def test_template_replicates_a_richer_fragment_as_attach_does():
+    """Nested bodies, euler / axis-angle / zaxis orientations, a fromto capsule, a site, a
+    default class, hinge joints and a position servo: add_* copies equal attach copies."""
+    from mjswarm.sim.replicate import Template
+
+    offsets = [(0.0, 0.0, 0.0), (1.5, -2.0, 0.0), (3.0, 4.0, 0.5)]
+    old, new = (mujoco.MjSpec.from_file(model_path("arena.xml")) for _ in range(2))
+    old.copy_during_attach = True
+    part = mujoco.MjSpec.from_string(RICH_FRAGMENT)
+    template = Template(part)
+    for k, offset in enumerate(offsets):
+        old.attach(part, frame=old.worldbody.add_frame(pos=list(offset)), prefix=f"a{k}/")
+        template.add(new, new.worldbody, f"a{k}/", offset=offset)
+    a, b = old.compile(), new.compile()
+    assert a.nbody == 1 + 2 * len(offsets) and a.nu == 2 * len(offsets) and a.nsite == 3
+    assert model_differences(a, b) == []
+
+
+@pytest.mark.parametrize(
+    "extra",
+    ['<worldbody><camera name="c"/></worldbody>', "<sensor><jointpos joint='x'/></sensor>",
+     '<worldbody><geom name="g" size="1"/></worldbody>',
+     '<actuator><motor name="m" joint="nowhere"/></actuator>'],
+)  # fmt: skip
+def test_template_refuses_what_it_cannot_copy(extra):
+    from mjswarm.sim.replicate import Template
+
+    body = '<worldbody><body name="b"><joint name="x" type="slide"/><geom size="1"/></body>'
+    xml = f'<mujoco model="bad">{body}</worldbody>{extra}</mujoco>'
+    try:
+        spec = mujoco.MjSpec.from_string(xml)
+    except ValueError:  # MuJoCo refuses the unknown joint at parse time
+        spec = mujoco.MjSpec.from_string(xml.replace('joint="nowhere"', 'joint="x"'))
+        spec.actuator("m").target = "nowhere"
+    with pytest.raises(ValueError, match="not supported|must drive|world body"):
+        Template(spec)

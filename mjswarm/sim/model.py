@@ -1,11 +1,13 @@
 """Compose the MuJoCo model of a scenario from the MJCF fragments in ``models/``.
 
 The arena (``arena.xml``) gets N robots (``robot.xml``, prefixed ``robot{i}/``), M obstacles
-(``obstacle.xml``, ``obstacle{j}/``) and the target (``target.xml``, ``target/``) attached with
-``mujoco.MjSpec``. Every robot body sits at the origin and its two slide joints carry its world
-position, so ``qpos.reshape(N, 2)`` *is* the robots' world positions (no spawn offset anywhere);
-the initial positions are the keyframe ``initial``. Joint and actuator order is robot-major:
-robot i owns ``qpos[2i:2i+2]``, ``qvel[2i:2i+2]`` and ``ctrl[2i:2i+2]``.
+(``obstacle.xml``, ``obstacle{j}/``) and the target (``target.xml``, ``target/``), each fragment
+parsed once and replicated with ``MjSpec.add_*`` (:mod:`mjswarm.sim.replicate`: the model
+``MjSpec.attach`` gives, in linear time). Every robot body sits at the origin and its two slide
+joints carry its world position, so ``qpos.reshape(N, 2)`` *is* the robots' world positions
+(no spawn offset anywhere); the initial positions are the keyframe ``initial``. Joint and
+actuator order is robot-major: robot i owns ``qpos[2i:2i+2]``, ``qvel[2i:2i+2]`` and
+``ctrl[2i:2i+2]``.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from mjswarm.robot import law as robot_law
 from mjswarm.robot import onboard
 from mjswarm.scenarios.config import Scenario
 from mjswarm.sim.callbacks import lifted_for_compile
+from mjswarm.sim.replicate import Template
 
 KEYFRAME = "initial"
 
@@ -36,10 +39,15 @@ def model_path(name: str) -> str:
 
 
 def build_spec(scenario: Scenario) -> mujoco.MjSpec:
-    """The uncompiled model of ``scenario``: arena + robots + obstacles + target."""
+    """The uncompiled model of ``scenario``: arena + robots + obstacles + target.
+
+    Each fragment is parsed once, edited for the scenario (mass, radius, force limit, obstacle
+    radius) and replicated with ``add_body/add_joint/add_geom/add_actuator``
+    (:mod:`mjswarm.sim.replicate`): the model ``MjSpec.attach`` would compose, in linear time
+    (0.1 s for 1000 robots instead of ≈20 s)."""
     arena = mujoco.MjSpec.from_file(model_path("arena.xml"))
-    arena.copy_during_attach = True
     arena.option.timestep = scenario.timestep
+    world = arena.worldbody
     robot = mujoco.MjSpec.from_file(model_path("robot.xml"))
     robot.body("base").mass = scenario.plant.mass
     robot.geom("shell").size[0] = scenario.plant.radius
@@ -47,26 +55,24 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     lim = scenario.plant.max_force
     for name in ("fx", "fy"):
         robot.actuator(name).ctrlrange = [-lim, lim]
-    n = scenario.n_robots
-    for i in range(n):
-        frame = arena.worldbody.add_frame()
-        arena.attach(robot, frame=frame, prefix=f"robot{i}/")
+    robot_template = Template(robot)
+    for i in range(scenario.n_robots):
+        robot_template.add(arena, world, f"robot{i}/")
         arena.geom(f"robot{i}/shell").rgba = palette.rgba(palette.robot_rgb(i))
 
     obstacle = mujoco.MjSpec.from_file(model_path("obstacle.xml"))
+    obstacle.geom("region").size[0] = scenario.field.d_lim_obstacle
+    obstacle.geom("post").rgba = palette.rgba(palette.OBSTACLE)
+    obstacle.geom("region").rgba = palette.rgba(palette.REGION)
+    obstacle_template = Template(obstacle)
     for j, ob in enumerate(scenario.obstacles):
-        frame = arena.worldbody.add_frame(pos=[*ob.position, 0.0])
-        arena.attach(obstacle, frame=frame, prefix=f"obstacle{j}/")
+        obstacle_template.add(arena, world, f"obstacle{j}/", offset=[*ob.position, 0.0])
         arena.geom(f"obstacle{j}/post").size[0] = ob.radius
-        arena.geom(f"obstacle{j}/region").size[0] = scenario.field.d_lim_obstacle
-        arena.geom(f"obstacle{j}/post").rgba = palette.rgba(palette.OBSTACLE)
-        arena.geom(f"obstacle{j}/region").rgba = palette.rgba(palette.REGION)
 
     target = mujoco.MjSpec.from_file(model_path("target.xml"))
-    frame = arena.worldbody.add_frame(pos=[*scenario.target.position, 0.0])
-    arena.attach(target, frame=frame, prefix="target/")
     for name in ("pad", "pole"):
-        arena.geom(f"target/{name}").rgba = palette.rgba(palette.TARGET)
+        target.geom(name).rgba = palette.rgba(palette.TARGET)
+    Template(target).add(arena, world, "target/", offset=[*scenario.target.position, 0.0])
 
     arena.nuserdata = userdata_size(scenario)
     qpos = np.asarray(scenario.robots.initial, dtype=float).ravel()
