@@ -6,6 +6,8 @@ step:    µs per physics step of a full recorded run (callbacks installed: frict
          controller, drive limits; every sample kept, contacts and divergence checked) against a
          bare ``mj_step`` of the same compiled model stepped in C, N = 3, 30, 300.
 compile: cold (empty cache) and warm compile of the C callbacks, each in a new process.
+build:   model build (MjSpec add_*) + compile at N = 3, 100, 1000 robots, against parsing and
+         compiling the same model's XML (the add-free baseline).
 many:    paper-scenario runs/s: NumPy vs compiled, and compiled worlds on 1 and 2 threads.
 rerun: recording overhead, run with rerun recording / run without (paper scenario).
 video: rendered frames per second at 640x480 and 1280x720 (EGL, software).
@@ -80,6 +82,47 @@ def bench_compile(quick: bool) -> None:
                   "(whole process, imports included)")  # fmt: skip
 
 
+def _grid_swarm(n: int):
+    """The paper scenario with ``n`` robots on a 1.5 m grid (jittered by up to 0.25 m)."""
+    import math
+
+    from mjswarm.scenarios import scenario_dict, scenario_from_dict
+
+    side = math.ceil(math.sqrt(n))
+    k = np.arange(n)
+    grid = 1.5 * np.stack([k % side, k // side], axis=1) - 0.75 * (side - 1)
+    grid += np.random.default_rng(1).uniform(-0.25, 0.25, size=(n, 2))
+    data = scenario_dict("paper")
+    data["robots"]["initial"] = grid.round(6).tolist()
+    return scenario_from_dict(data)
+
+
+def bench_build(quick: bool) -> None:
+    """Build (add_*) + compile of the model against ``MjModel.from_xml_string`` of its XML."""
+    from mjswarm.sim.model import build_spec, compile_spec
+
+    print("model build: MjSpec add_* + compile against parsing + compiling its XML (best of 3)")
+    print(f"{'N':>5} {'build [s]':>10} {'compile [s]':>12} {'total [s]':>10} {'XML [s]':>9} "
+          f"{'ratio':>6}")  # fmt: skip
+    for n in (3, 100, 1000):
+        scenario = _grid_swarm(n)
+        build = compile_ = xml_time = np.inf
+        for _ in range(2 if quick else 3):
+            start = time.perf_counter()
+            spec = build_spec(scenario)
+            built = time.perf_counter()
+            compile_spec(spec)
+            done = time.perf_counter()
+            build, compile_ = min(build, built - start), min(compile_, done - built)
+            xml = spec.to_xml()
+            start = time.perf_counter()
+            mujoco.MjModel.from_xml_string(xml)
+            xml_time = min(xml_time, time.perf_counter() - start)
+        total = build + compile_
+        print(f"{n:5d} {build:10.3f} {compile_:12.3f} {total:10.3f} {xml_time:9.3f} "
+              f"{total / xml_time:6.2f}")  # fmt: skip
+
+
 def bench_many(quick: bool) -> None:
     """Runs/s of the paper scenario: NumPy and compiled one at a time, compiled on 2 threads."""
     from mjswarm.scenarios import load_scenario
@@ -135,6 +178,7 @@ def bench_sweep(quick: bool) -> None:
 BENCHES = {
     "step": bench_step,
     "compile": bench_compile,
+    "build": bench_build,
     "many": bench_many,
     "rerun": bench_rerun,
     "video": bench_video,
