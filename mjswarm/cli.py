@@ -151,6 +151,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     runs = [(base.controller.kind if not args.compare else None, base)]
     if args.compare:
         runs = [(label, with_changes(base, overrides)) for label, overrides in _compare(args)]
+    from mjswarm.studies.run import check_memory
+
+    for _, scenario in runs:  # before any output is opened or model built
+        check_memory(scenario, args.record_every)
     _check_run_outputs(args)
     recording = contextlib.nullcontext()
     if args.rrd or args.viewer or args.connect:

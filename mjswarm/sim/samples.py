@@ -26,6 +26,24 @@ def row_width(n_robots: int) -> int:
     return 1 + 8 * n_robots + 1 + 2 * CONTACTS
 
 
+def kept_samples(n_steps: int, record_every: int) -> int:
+    """Samples a run of ``n_steps`` keeps: ``t_0`` and every ``record_every``-th step, plus the
+    last one."""
+    return n_steps // record_every + 1 + (n_steps % record_every > 0)
+
+
+def available_memory() -> int | None:
+    """``MemAvailable`` of ``/proc/meminfo`` [bytes]; ``None`` where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
 def new_buffer(rows: int, n_robots: int) -> np.ndarray:
     """An empty buffer for ``rows`` samples."""
     return np.zeros(1 + rows * row_width(n_robots))

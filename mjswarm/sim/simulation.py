@@ -55,6 +55,23 @@ DIVERGENCE_LIMIT = samples.DIVERGENCE_LIMIT
 CHUNK_FLOATS = 4_000_000  # [-] a chunk's buffer holds at most this many floats (32 MB)
 
 
+def chunk_rows(n_samples: int, n_robots: int, chunk: int | None = None) -> int:
+    """Samples per chunk: ``chunk`` or about 2 % of the run, within :data:`CHUNK_FLOATS`."""
+    default = max(1000, n_samples // 50)
+    limit = CHUNK_FLOATS // samples.row_width(n_robots)
+    return max(1, min(int(chunk or default), n_samples, limit))
+
+
+def recording_bytes(n_robots: int, n_steps: int, record_every: int) -> int:
+    """The memory a run's recording takes [bytes]: the trajectory (``t`` and ``pos, vel, v_ref,
+    u`` of every kept sample) and the chunk buffer the callbacks write into. Sized by the kept
+    samples, not the steps."""
+    kept = samples.kept_samples(n_steps, record_every)
+    trajectory = kept * (1 + 8 * n_robots)
+    buffer = 1 + chunk_rows(kept, n_robots) * samples.row_width(n_robots)
+    return 8 * (trajectory + buffer)
+
+
 class ReferenceSource(Protocol):
     def __call__(self, t: float, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reference velocities (N, 2) [m/s] and their time derivatives (N, 2) [m/s^2]."""
@@ -218,10 +235,8 @@ class Simulation:
         self.n_steps = round(n_steps)
         self.n_robots = model.nu // 2
         self.record_every = record_every
-        self.n_samples = self.n_steps // record_every + 1 + (self.n_steps % record_every > 0)
-        width = samples.row_width(self.n_robots)
-        default = max(1000, self.n_samples // 50)
-        self.chunk = max(1, min(int(chunk or default), self.n_samples, CHUNK_FLOATS // width))
+        self.n_samples = samples.kept_samples(self.n_steps, record_every)
+        self.chunk = chunk_rows(self.n_samples, self.n_robots, chunk)
         self.observers = list(observers)
         self.chunk_observers = list(chunk_observers)
         self.progress = progress

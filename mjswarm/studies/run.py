@@ -29,6 +29,7 @@ from mjswarm.robot.fields import clip_speed
 from mjswarm.scenarios.config import ConfigError, Scenario
 from mjswarm.sim import engine
 from mjswarm.sim.model import build_model
+from mjswarm.sim.samples import available_memory, kept_samples
 from mjswarm.sim.simulation import (
     ChunkObserver,
     ComposedLaw,
@@ -36,6 +37,7 @@ from mjswarm.sim.simulation import (
     Simulation,
     SimulationError,
     Trajectory,
+    recording_bytes,
 )
 
 BACKENDS = ("numba", "numpy")
@@ -132,6 +134,39 @@ def offline_phases(scenario: Scenario, traj: Trajectory) -> Phases:
     )
 
 
+MEMORY_HEADROOM = 0.5  # the suggested record_every leaves half the available memory to the rest
+
+
+def check_memory(scenario: Scenario, record_every: int = 1, available: int | None = None) -> None:
+    """Refuse a run whose recording (:func:`~mjswarm.sim.simulation.recording_bytes`) would not
+    fit in the available memory (``MemAvailable``, or ``available`` [bytes]); nothing is
+    allocated before. The message suggests a ``record_every`` whose recording takes at most
+    :data:`MEMORY_HEADROOM` of it. No check where the available memory cannot be read.
+
+    Raises:
+        ConfigError: the recording would exceed the available memory.
+    """
+    available = available_memory() if available is None else available
+    n, steps = scenario.n_robots, round(scenario.duration / scenario.timestep)
+    need = recording_bytes(n, steps, record_every)
+    if available is None or need <= available:
+        return
+    budget = MEMORY_HEADROOM * available
+    if recording_bytes(n, steps, steps) > budget:  # two samples: t_0 and the end
+        hint = "even two samples do not fit: fewer robots"
+    else:  # the smallest record_every within budget (the bytes fall as record_every grows)
+        lo, hi = record_every, steps
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (lo, mid) if recording_bytes(n, steps, mid) <= budget else (mid, hi)
+        hint = f"use record_every >= {hi} (--record-every {hi})"
+    raise ConfigError(
+        f"record_every = {record_every} keeps {kept_samples(steps, record_every)} samples of {n} "
+        f"robots: {need / 1e9:.3g} GB of recording, more than the {available / 1e9:.3g} GB of "
+        f"memory available; {hint}"
+    )
+
+
 def make_simulation(
     scenario: Scenario,
     *,
@@ -150,8 +185,10 @@ def make_simulation(
         record_every: keep one sample in so many physics steps (long or large runs).
 
     Raises:
-        ConfigError: a bad scenario value or backend.
+        ConfigError: a bad scenario value or backend, or a recording larger than the available
+            memory (:func:`check_memory`, before the model is built).
     """
+    check_memory(scenario, record_every)
     return Simulation(
         model if model is not None else build_model(scenario),
         plant=scenario.plant,
