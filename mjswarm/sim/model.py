@@ -57,8 +57,8 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
         robot.actuator(name).ctrlrange = [-lim, lim]
     robot_template = Template(robot)
     for i in range(scenario.n_robots):
-        robot_template.add(arena, world, f"robot{i}/")
-        arena.geom(f"robot{i}/shell").rgba = palette.rgba(palette.robot_rgb(i))
+        made = robot_template.add(arena, world, f"robot{i}/")
+        made["shell"].rgba = palette.rgba(palette.robot_rgb(i))
 
     obstacle = mujoco.MjSpec.from_file(model_path("obstacle.xml"))
     obstacle.geom("region").size[0] = scenario.field.d_lim_obstacle
@@ -66,8 +66,8 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     obstacle.geom("region").rgba = palette.rgba(palette.REGION)
     obstacle_template = Template(obstacle)
     for j, ob in enumerate(scenario.obstacles):
-        obstacle_template.add(arena, world, f"obstacle{j}/", offset=[*ob.position, 0.0])
-        arena.geom(f"obstacle{j}/post").size[0] = ob.radius
+        made = obstacle_template.add(arena, world, f"obstacle{j}/", offset=[*ob.position, 0.0])
+        made["post"].size[0] = ob.radius
 
     target = mujoco.MjSpec.from_file(model_path("target.xml"))
     for name in ("pad", "pole"):

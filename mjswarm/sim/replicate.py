@@ -122,27 +122,35 @@ class Template:
             self.actuators.append((a.name, a.target, _attributes(a)))
 
     def add(self, spec: mujoco.MjSpec, parent: mujoco.MjsBody, prefix: str,
-            offset=(0.0, 0.0, 0.0)) -> None:  # fmt: skip
+            offset=(0.0, 0.0, 0.0)) -> dict:  # fmt: skip
         """Add one copy under ``parent`` with names ``prefix + name``, its top bodies shifted
-        by ``offset`` [m] (as an attachment frame at ``offset`` would)."""
+        by ``offset`` [m] (as an attachment frame at ``offset`` would).
+
+        Returns:
+            The new elements by their fragment names (``spec.geom(name)`` searches linearly:
+            edit a copy through these)."""
+        made: dict = {}
         for body in self.bodies:
-            _add_body(parent, body, prefix, np.asarray(offset, float))
+            _add_body(parent, body, prefix, np.asarray(offset, float), made)
         for name, target, attrs in self.actuators:
-            _set(spec.add_actuator(name=prefix + name, target=prefix + target), attrs)
+            made[name] = _set(spec.add_actuator(name=prefix + name, target=prefix + target), attrs)
+        return made
 
 
-def _add_body(parent: mujoco.MjsBody, src: _Body, prefix: str, offset) -> None:
+def _add_body(parent: mujoco.MjsBody, src: _Body, prefix: str, offset, made: dict) -> None:
     attrs = src.attrs
     if offset is not None:  # a frame with the identity rotation: pos = frame pos + body pos
         attrs = {**attrs, "pos": offset + attrs["pos"]}
-    body = _set(parent.add_body(name=prefix + src.name), attrs)
+    body = made[src.name] = _set(parent.add_body(name=prefix + src.name), attrs)
     _set(body.alt, src.alt)
     _set(body.ialt, src.ialt)
     for name, a in src.joints:
-        _set(body.add_joint(name=prefix + name), a)
+        made[name] = _set(body.add_joint(name=prefix + name), a)
     for name, a, alt in src.geoms:
-        _set(_set(body.add_geom(name=prefix + name), a).alt, alt)
+        made[name] = _set(body.add_geom(name=prefix + name), a)
+        _set(made[name].alt, alt)
     for name, a, alt in src.sites:
-        _set(_set(body.add_site(name=prefix + name), a).alt, alt)
+        made[name] = _set(body.add_site(name=prefix + name), a)
+        _set(made[name].alt, alt)
     for child in src.bodies:
-        _add_body(body, child, prefix, None)
+        _add_body(body, child, prefix, None, made)
