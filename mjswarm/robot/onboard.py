@@ -10,8 +10,21 @@ The world's memory (``MjData.userdata``, float64) holds everything the loop need
 callbacks are reentrant (many worlds on threads): a header of :data:`HEADER` words (names below;
 integers stored exactly as floats), then the packed field and controller parameters, the
 obstacles (M, 2), the committed and the pending controller state (S, N, 2 each), the last
-reference velocity and force (N, 2 each) and scratch space for the field (N, 4).
-:func:`layout` computes the offsets, :func:`write` fills it.
+reference velocity and force (N, 2 each), scratch space for the field (N, 4) and, with a finite
+sensing range, the cell grids (below). :func:`layout` computes the offsets, :func:`write` fills it.
+
+Sensing within a finite range ``R`` (:func:`field_grid`): a uniform grid of square cells of side
+``R (1 + CELL_MARGIN)``, so every pair within ``R`` lies in the same or an adjacent cell (the
+margin absorbs the rounding of ``x / side``). The cells' integer coordinates are hashed into
+``H`` buckets (``H`` the power of two >= 2N), each a linked list through ``next`` (N words): the
+world's memory stays fixed-size however the robots spread. Rebuilt on every call (O(N + H));
+then robot ``i`` walks the buckets of its 3 x 3 cells and takes only ``j > i`` whose *own* cell
+is the visited one (two cells may share a bucket: each ``j`` is still counted once), so every
+pair within range is evaluated once with its symmetric gain and added to both robots, as in the
+all-pairs loop: O(N k) for k robots in the 3 x 3 cells. Obstacles are sensed through a static
+grid of the same cells built once by :func:`write` when there are at least
+:data:`OBSTACLE_GRID_MIN` of them, by a plain loop with the range test otherwise. With an
+infinite range the all-pairs loop :func:`field` runs as before (same code, same summation order).
 
 Per call at time ``t`` (MuJoCo also calls the callbacks from ``mj_forward``): when ``t`` differs
 from the time of the committed state, the pending state of the previous step is committed first;
@@ -34,6 +47,7 @@ from mjswarm.robot.jit import jit
 # The field modules (mjswarm.robot.fields re-exports functions of the same names).
 elkilany2020 = importlib.import_module("mjswarm.robot.fields.elkilany2020")
 merheb2018 = importlib.import_module("mjswarm.robot.fields.merheb2018")
+olfati2006 = importlib.import_module("mjswarm.robot.fields.olfati2006")
 
 MAGIC_VALUE = 7170675.0  # "mjs": the header was written by write() and not reset by MuJoCo
 D_MIN = 1e-9  # [m] coincident points contribute nothing (as mjswarm.robot.fields.common)
@@ -45,12 +59,35 @@ SENSING, FRICTION, MASS, MAX_FORCE, MAX_SPEED, SPEED_LIMIT, TARGET_X, TARGET_Y =
 S_ROWS, OFF_FIELD_P, OFF_CTRL_P, OFF_OBST, OFF_STATE, OFF_PENDING, OFF_VREF, OFF_U = range(16, 24)
 OFF_SCRATCH = 24
 USER = 25  # words 25..31 belong to the simulation (recording buffer, sample counter)
-HEADER = 32
+OFF_GRID, BUCKETS, O_BUCKETS, CELL = range(32, 36)  # the cell grids (finite sensing range)
+HEADER = 40
+
+CELL_MARGIN = 1e-6  # cell side = R (1 + margin): pairs at exactly R stay in adjacent cells
+CELL_LIMIT = 2.0**30  # cell coordinates are clamped to +-this (no int64 overflow when hashed)
+OBSTACLE_GRID_MIN = 32  # obstacles sensed through a static grid from this many on
+HASH_X, HASH_Y = 73856093, 19349663  # spatial hashing primes (Teschner et al. 2003)
 
 
-def layout(n_robots: int, n_obstacles: int, state_rows: int, n_field_p: int, n_ctrl_p: int):
+def buckets(count: int) -> int:
+    """The buckets of a hashed grid of ``count`` points: the power of two >= 2 count (>= 2)."""
+    return 1 << max(1, (2 * count - 1).bit_length())
+
+
+def layout(
+    n_robots: int,
+    n_obstacles: int,
+    state_rows: int,
+    n_field_p: int,
+    n_ctrl_p: int,
+    sensing_range: float = math.inf,
+):
     """``(offsets, size)``: the offsets of the arrays after the header and the total size of the
-    world's memory in float64 words."""
+    world's memory in float64 words. A finite ``sensing_range`` [m] adds the robots' grid (bucket
+    heads, ``next``, cells (N, 2)) and, from :data:`OBSTACLE_GRID_MIN` obstacles on, the
+    obstacles' grid (the same three arrays)."""
+    grid = math.isfinite(sensing_range)
+    obstacle_grid = grid and n_obstacles >= OBSTACLE_GRID_MIN
+    n, m = n_robots, n_obstacles
     offsets, at = {}, HEADER
     for name, size in (
         ("field_p", n_field_p),
@@ -61,6 +98,12 @@ def layout(n_robots: int, n_obstacles: int, state_rows: int, n_field_p: int, n_c
         ("v_ref", 2 * n_robots),
         ("u", 2 * n_robots),
         ("scratch", 4 * n_robots),
+        ("head", buckets(n) if grid else 0),
+        ("next", n if grid else 0),
+        ("cell", 2 * n if grid else 0),
+        ("o_head", buckets(m) if obstacle_grid else 0),
+        ("o_next", m if obstacle_grid else 0),
+        ("o_cell", 2 * m if obstacle_grid else 0),
     ):
         offsets[name] = at
         at += size
@@ -71,7 +114,8 @@ def layout_of(law, n_robots: int):
     """:func:`layout` for the packed law ``law`` (a :class:`mjswarm.robot.law.Law`)."""
     field_p, ctrl_p, _ = law.packed
     state_rows = law.initial_state(n_robots).shape[0]
-    return layout(n_robots, len(law.obstacles), state_rows, len(field_p), len(ctrl_p))
+    return layout(n_robots, len(law.obstacles), state_rows, len(field_p), len(ctrl_p),
+                  law.sensing_range)  # fmt: skip
 
 
 def size(law, n_robots: int) -> int:
@@ -108,7 +152,54 @@ def write(ud: np.ndarray, law, n_robots: int, dt: float) -> None:
     ud[o["obstacles"] : o["state"]] = law.obstacles.ravel()
     ud[o["state"] : o["pending"]] = state.ravel()
     ud[o["pending"] : o["v_ref"]] = state.ravel()
+    if math.isfinite(law.sensing_range):
+        ud[OFF_GRID], ud[BUCKETS] = o["head"], o["next"] - o["head"]
+        ud[CELL] = max(law.sensing_range, D_MIN) * (1.0 + CELL_MARGIN)
+        ud[O_BUCKETS] = o["o_next"] - o["o_head"]
+        if ud[O_BUCKETS] > 0:  # the obstacles' static grid
+            m = len(law.obstacles)
+            o_next, o_cell = ud[o["o_next"] : o["o_cell"]], ud[o["o_cell"] : o["o_cell"] + 2 * m]
+            build_grid(law.obstacles, 1.0 / ud[CELL], ud[o["o_head"] : o["o_next"]], o_next,
+                       o_cell.reshape(m, 2))  # fmt: skip
     ud[MAGIC] = MAGIC_VALUE
+
+
+# --- the cell grid ------------------------------------------------------------------------------
+
+
+@jit
+def cell_of(x, inv_side):
+    """The integer cell coordinate of ``x`` [m] for cells of side ``1 / inv_side``, clamped to
+    +-CELL_LIMIT (non-finite coordinates go to the lower bound)."""
+    f = x * inv_side
+    if not f > -CELL_LIMIT:
+        f = -CELL_LIMIT
+    elif f > CELL_LIMIT:
+        f = CELL_LIMIT
+    return int(math.floor(f))
+
+
+@jit
+def bucket_of(cx, cy, n_buckets):
+    """The bucket of the cell ``(cx, cy)`` among ``n_buckets`` (a power of two)."""
+    return ((cx * HASH_X) ^ (cy * HASH_Y)) & (n_buckets - 1)
+
+
+@jit
+def build_grid(points, inv_side, head, next_, cells):
+    """Hash ``points`` (K, 2) [m] into cells of side ``1 / inv_side``: ``cells`` (K, 2) their
+    cell coordinates, ``head`` the first point of every bucket and ``next_`` (K,) the next point
+    of the same bucket (-1 ends a list; indices as floats). A bucket lists its points in
+    decreasing index order."""
+    n_buckets = head.shape[0]
+    for b in range(n_buckets):
+        head[b] = -1.0
+    for k in range(points.shape[0]):
+        cx, cy = cell_of(points[k, 0], inv_side), cell_of(points[k, 1], inv_side)
+        cells[k, 0], cells[k, 1] = cx, cy
+        b = bucket_of(cx, cy, n_buckets)
+        next_[k] = head[b]
+        head[b] = k
 
 
 # --- the field, per robot ---------------------------------------------------------------------
@@ -123,6 +214,11 @@ def _point_gain(kind, code, d, p):
             g, dg = elkilany2020.target_gain(d, p)
             return g, dg, True
         return elkilany2020.obstacle_gain(d, p)
+    if code == olfati2006.CODE:
+        if kind == 0:
+            g, dg = olfati2006.target_gain(d, p)
+            return g, dg, True
+        return olfati2006.obstacle_gain(d, p)
     if kind == 0:
         g, dg = merheb2018.target_gain(d, p)
         return g, dg, True
@@ -134,6 +230,8 @@ def _neighbour_gain(code, d, inv, p):
     """``(g, dg)`` of the field ``code`` for a sensed neighbour at ``d = 1 / inv`` [m] > 0."""
     if code == elkilany2020.CODE:
         return elkilany2020.neighbour_gain(d, inv, p)
+    if code == olfati2006.CODE:
+        return olfati2006.neighbour_gain(d, p)
     return merheb2018.neighbour_gain(code, d, p)
 
 
@@ -185,6 +283,88 @@ def field(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out):
             out[j, 1] -= ay
             out[j, 2] -= bx
             out[j, 3] -= by
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v0, v1, w0, w1
+
+
+@jit
+def _point_terms(kind, code, rx, ry, vx, vy, p):
+    """``(vx, vy, dvx, dvy)`` of the target (``kind`` 0) or a sensed obstacle (``kind`` 1) at
+    ``r = (rx, ry) = p_i - p_x`` [m] for a robot moving at ``(vx, vy)`` [m/s]."""
+    d = math.sqrt(rx * rx + ry * ry)
+    if d <= D_MIN:
+        return 0.0, 0.0, 0.0, 0.0
+    g, dg, active = _point_gain(kind, code, d, p)
+    if not active:
+        return 0.0, 0.0, 0.0, 0.0
+    radial = dg * (rx * vx + ry * vy) / d
+    return g * rx, g * ry, g * vx + radial * rx, g * vy + radial * ry
+
+
+@jit
+def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, ud):
+    """:func:`field` for a finite ``sensing`` range [m], through the cell grids of the world's
+    memory ``ud`` (module docstring): the robots' grid is rebuilt here, the obstacles' one (if
+    any) was built by :func:`write`. Each pair within range is evaluated once, as in
+    :func:`field`; only the order of the sums differs."""
+    n = pos.shape[0]
+    inv_side = 1.0 / ud[CELL]
+    at, n_buckets = int(ud[OFF_GRID]), int(ud[BUCKETS])
+    head = ud[at : at + n_buckets]
+    next_ = ud[at + n_buckets : at + n_buckets + n]
+    cells = ud[at + n_buckets + n : at + n_buckets + 3 * n].reshape((n, 2))
+    build_grid(pos, inv_side, head, next_, cells)
+    o_buckets = int(ud[O_BUCKETS])
+    o_at = at + n_buckets + 3 * n
+    o_head = ud[o_at : o_at + o_buckets]
+    o_next = ud[o_at + o_buckets : o_at + o_buckets + n_obstacles]
+    o_cells = ud[o_at + o_buckets + n_obstacles : o_at + o_buckets + 3 * n_obstacles]
+    for i in range(n):
+        px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
+        v0, v1, w0, w1 = _point_terms(0, code, px - tx, py - ty, vx, vy, p)
+        if o_buckets == 0:
+            for k in range(n_obstacles):
+                rx, ry = px - obstacles[k, 0], py - obstacles[k, 1]
+                if math.sqrt(rx * rx + ry * ry) > sensing:
+                    continue
+                a0, a1, b0, b1 = _point_terms(1, code, rx, ry, vx, vy, p)
+                v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
+        else:
+            cx, cy = cell_of(px, inv_side), cell_of(py, inv_side)
+            for ax in range(cx - 1, cx + 2):
+                for ay in range(cy - 1, cy + 2):
+                    k = int(o_head[bucket_of(ax, ay, o_buckets)])
+                    while k >= 0:
+                        if o_cells[2 * k] == ax and o_cells[2 * k + 1] == ay:
+                            rx, ry = px - obstacles[k, 0], py - obstacles[k, 1]
+                            if math.sqrt(rx * rx + ry * ry) <= sensing:
+                                a0, a1, b0, b1 = _point_terms(1, code, rx, ry, vx, vy, p)
+                                v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
+                        k = int(o_next[k])
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v0, v1, w0, w1
+    for i in range(n):
+        px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
+        v0, v1, w0, w1 = out[i, 0], out[i, 1], out[i, 2], out[i, 3]
+        cx, cy = int(cells[i, 0]), int(cells[i, 1])
+        for ax in range(cx - 1, cx + 2):
+            for ay in range(cy - 1, cy + 2):
+                j = int(head[bucket_of(ax, ay, n_buckets)])
+                while j > i:  # a bucket lists decreasing indices: only j > i are left
+                    if cells[j, 0] == ax and cells[j, 1] == ay:
+                        rx, ry = px - pos[j, 0], py - pos[j, 1]
+                        d = math.sqrt(rx * rx + ry * ry)
+                        if d > D_MIN and d <= sensing:
+                            inv = 1.0 / d
+                            qx, qy = vx - vel[j, 0], vy - vel[j, 1]
+                            g, dg = _neighbour_gain(code, d, inv, p)
+                            radial = dg * (rx * qx + ry * qy) * inv
+                            a0, a1 = g * rx, g * ry
+                            b0, b1 = g * qx + radial * rx, g * qy + radial * ry
+                            v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
+                            out[j, 0] -= a0
+                            out[j, 1] -= a1
+                            out[j, 2] -= b0
+                            out[j, 3] -= b1
+                    j = int(next_[j])
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v0, v1, w0, w1
 
 
@@ -254,7 +434,11 @@ def step(ud, t, pos, vel, ctrl):
     friction, mass, max_force, max_speed = ud[FRICTION], ud[MASS], ud[MAX_FORCE], ud[MAX_SPEED]
     limit = ud[SPEED_LIMIT] > 0.0
     refs = ud[int(ud[OFF_SCRATCH]) : int(ud[OFF_SCRATCH]) + 4 * n].reshape((n, 4))
-    field(f_code, pos, vel, ud[TARGET_X], ud[TARGET_Y], obstacles, m, ud[SENSING], fp, refs)
+    sensing, tx, ty = ud[SENSING], ud[TARGET_X], ud[TARGET_Y]
+    if math.isinf(sensing):
+        field(f_code, pos, vel, tx, ty, obstacles, m, sensing, fp, refs)
+    else:
+        field_grid(f_code, pos, vel, tx, ty, obstacles, m, sensing, fp, refs, ud)
     bad = False
     for i in range(n):
         rx, ry, dx, dy = clip_speed(refs[i, 0], refs[i, 1], refs[i, 2], refs[i, 3], max_speed)

@@ -1,0 +1,297 @@
+"""The alpha-lattice of Olfati-Saber 2006 as a reference velocity ("Flocking for multi-agent
+dynamic systems: algorithms and theory", IEEE TAC 51(3), 2006, Sections II, VII, VIII).
+
+With the sigma-norm and its gradient (eqs. 8, 9), the bump function (eq. 10), the action
+function (eqs. 15, 16) and the repulsive obstacle action (eq. 56):
+
+    |z|_s   = (sqrt(1 + eps |z|^2) - 1) / eps,     s_eps(z) = z / sqrt(1 + eps |z|^2)
+    rho_h(z) = 1 on [0, h),  (1 + cos(pi (z - h) / (1 - h))) / 2 on [h, 1],  0 otherwise
+    phi(z)   = ((a + b) sigma1(z + c) + (a - b)) / 2,  sigma1(z) = z / sqrt(1 + z^2),
+               c = |a - b| / sqrt(4 a b)   (0 < a <= b, so phi(0) = 0)
+    phi_a(z) = rho_{h_a}(z / r_a) phi(z - d_a),      d_a = |d|_s, r_a = |r|_s, r = kappa d
+    phi_b(z) = rho_{h_b}(z / d_b) (sigma1(z - d_b) - 1),   d_b = |d'|_s
+
+Algorithm 2's acceleration is read as a velocity for our speed controllers (the gradient
+terms only: the velocity-consensus and damping terms are dropped, since the velocity loop is
+the PID/SMC's):
+
+    v_ref_i = c_a sum_j phi_a(|p_j - p_i|_s) n_ij          (alpha: neighbours)
+            + c_b sum_k phi_b(|p_k - p_i|_s) n_ik          (beta: point obstacles)
+            - c_g sigma1(p_i - p_t)                        (gamma: the target)
+
+with ``n_ij = s_eps(p_j - p_i)``; a point obstacle is its own beta-agent, and ``sigma1`` of a
+vector is ``z / sqrt(1 + |z|^2)``. Every term has the radial form ``g(d) (p_i - p_x)``:
+
+    g_a(d) = -c_a phi_a(s(d)) / w(d),   w = sqrt(1 + eps d^2),  s = (w - 1) / eps
+    g_a'(d) = -c_a (phi_a'(s) d / w^2 - phi_a(s) eps d / w^3)     (beta alike)
+    g_g(d) = -c_g / sqrt(1 + d^2),      g_g'(d) = c_g d / (1 + d^2)^(3/2)
+
+so ``dv_ref`` is exact (:mod:`mjswarm.robot.fields.common`). The readings, the gains and the
+numbers measured with them: ``docs/fields/olfati2006.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjswarm.checks import ConfigError, number
+from mjswarm.robot.fields.common import (
+    as_state,
+    check_kind,
+    radial_sum,
+    sensed_distances,
+    target_terms,
+)
+from mjswarm.robot.jit import jit
+from mjswarm.robot.kinds import Kind, register
+
+NAME = "olfati2006"
+CODE = 3  # in the compiled law (mjswarm.robot.law); 0 elkilany2020, 1 and 2 merheb2018
+
+# packed parameters (Olfati2006.pack): index of each in ``p``
+D_DES, D_ALPHA, R_ALPHA, A, B, C, H_ALPHA, H_BETA, EPS, C_ALPHA, C_BETA, C_GAMMA, D_BETA = range(13)
+SENSING = 13
+
+
+# --- the paper's functions (NumPy, elementwise) ------------------------------------------------
+
+
+def sigma_norm(z, eps):
+    """The sigma-norm (eq. 8) of a distance ``z`` [m] (array): ``(sqrt(1 + eps z^2) - 1) / eps``."""
+    return (np.sqrt(1.0 + eps * z * z) - 1.0) / eps
+
+
+def bump(z, h):
+    """The bump function ``rho_h`` (eq. 10) and its slope, elementwise."""
+    z = np.asarray(z, dtype=float)
+    inside = (z >= h) & (z <= 1.0)
+    arg = math.pi * (z - h) / (1.0 - h)
+    rho = np.where(z < h, 1.0, np.where(inside, 0.5 * (1.0 + np.cos(arg)), 0.0))
+    slope = np.where(inside, -0.5 * math.pi / (1.0 - h) * np.sin(arg), 0.0)
+    rho = np.where(z < 0.0, 0.0, rho)
+    return rho, slope
+
+
+def sigma1(z):
+    """``z / sqrt(1 + z^2)`` elementwise (eq. 15)."""
+    return z / np.sqrt(1.0 + z * z)
+
+
+def phi(z, a, b):
+    """The uneven sigmoid ``phi`` (eq. 15) and its slope."""
+    c = abs(a - b) / math.sqrt(4.0 * a * b)
+    y = z + c
+    return 0.5 * ((a + b) * sigma1(y) + (a - b)), 0.5 * (a + b) / (1.0 + y * y) ** 1.5
+
+
+def phi_alpha(z, p):
+    """The action function ``phi_alpha`` (eq. 16) of a sigma-distance ``z`` and its slope, with
+    the packed parameters ``p``."""
+    rho, drho = bump(z / p[R_ALPHA], p[H_ALPHA])
+    f, df = phi(z - p[D_ALPHA], p[A], p[B])
+    return rho * f, drho / p[R_ALPHA] * f + rho * df
+
+
+def phi_beta(z, p):
+    """The repulsive action ``phi_beta`` (eq. 56) of a sigma-distance ``z`` and its slope."""
+    rho, drho = bump(z / p[D_BETA], p[H_BETA])
+    y = z - p[D_BETA]
+    f, df = sigma1(y) - 1.0, 1.0 / (1.0 + y * y) ** 1.5
+    return rho * f, drho / p[D_BETA] * f + rho * df
+
+
+def _radial(action, gain, d, p):
+    """``g(d)``, ``g'(d)`` of a sigma-norm action ``gain action(|.|_s) n`` at distance ``d``."""
+    eps = p[EPS]
+    w = np.sqrt(1.0 + eps * d * d)
+    f, df = action((w - 1.0) / eps, p)
+    return -gain * f / w, -gain * (df * d / (w * w) - f * eps * d / (w * w * w))
+
+
+def olfati2006(pos, vel, target, obstacles, p):
+    """Reference velocity of the alpha-lattice (module docstring) with the packed ``p``.
+
+    Args:
+        pos: (N, 2) robot positions [m]; vel: (N, 2) their velocities [m/s].
+        target: (2,) target position [m]; obstacles: (M, 2) point obstacles [m]; M may be 0.
+        p: the packed parameters of :meth:`Olfati2006.pack`.
+
+    Returns:
+        (v_ref (N, 2) [m/s], dv_ref (N, 2) [m/s^2]) (all neighbours and obstacles within
+        ``p[SENSING]`` summed, all pairs: the readable reference).
+    """
+    r, r_dot, d, active = target_terms(pos, vel, target)
+    g = -p[C_GAMMA] / np.sqrt(1.0 + d * d)
+    dg = p[C_GAMMA] * d / (1.0 + d * d) ** 1.5
+    v_ref, dv_ref = radial_sum(r, r_dot, d, g, dg, active)
+
+    r = pos[:, None, :] - obstacles[None, :, :]
+    d, active = sensed_distances(r, p[SENSING])
+    g, dg = _radial(phi_beta, p[C_BETA], d, p)
+    v, dv = radial_sum(r, vel[:, None, :], d, g, dg, active)
+    v_ref, dv_ref = v_ref + v, dv_ref + dv
+
+    r = pos[:, None, :] - pos[None, :, :]
+    d, active = sensed_distances(r, p[SENSING])
+    g, dg = _radial(phi_alpha, p[C_ALPHA], d, p)
+    v, dv = radial_sum(r, vel[:, None, :] - vel[None, :, :], d, g, dg, active)
+    return v_ref + v, dv_ref + dv
+
+
+def kernel(pos, vel, target, obstacles, p):
+    """:func:`olfati2006` with the packed parameters ``p`` of :meth:`Olfati2006.pack`."""
+    return olfati2006(pos, vel, target, obstacles, p)
+
+
+# --- scalar gains of the compiled loop (mjswarm.robot.onboard): the same equations per pair ----
+
+
+@jit
+def _bump_scalar(z, h):
+    if z < 0.0 or z > 1.0:
+        return 0.0, 0.0
+    if z < h:
+        return 1.0, 0.0
+    arg = math.pi * (z - h) / (1.0 - h)
+    return 0.5 * (1.0 + math.cos(arg)), -0.5 * math.pi / (1.0 - h) * math.sin(arg)
+
+
+@jit
+def _sigma_radial(f, df, gain, d, eps):
+    """``(g, g')`` of ``gain f(|.|_s) n`` at distance ``d`` from the action ``f`` and slope
+    ``df`` at the sigma-distance of ``d``."""
+    w = math.sqrt(1.0 + eps * d * d)
+    return -gain * f / w, -gain * (df * d / (w * w) - f * eps * d / (w * w * w))
+
+
+@jit
+def target_gain(d, p):
+    """``(g, dg)`` of the gamma term at distance ``d`` [m] > 0 from the target."""
+    q = 1.0 + d * d
+    return -p[C_GAMMA] / math.sqrt(q), p[C_GAMMA] * d / (q * math.sqrt(q))
+
+
+@jit
+def obstacle_gain(d, p):
+    """``(g, dg, active)`` of the beta term for a sensed obstacle at distance ``d`` [m] > 0."""
+    eps = p[EPS]
+    z = (math.sqrt(1.0 + eps * d * d) - 1.0) / eps
+    if z >= p[D_BETA]:
+        return 0.0, 0.0, False
+    rho, drho = _bump_scalar(z / p[D_BETA], p[H_BETA])
+    y = z - p[D_BETA]
+    q = 1.0 + y * y
+    f = y / math.sqrt(q) - 1.0
+    df = drho / p[D_BETA] * f + rho / (q * math.sqrt(q))
+    g, dg = _sigma_radial(rho * f, df, p[C_BETA], d, eps)
+    return g, dg, True
+
+
+@jit
+def neighbour_gain(d, p):
+    """``(g, dg)`` of the alpha term for a sensed neighbour at distance ``d`` [m] > 0."""
+    eps = p[EPS]
+    z = (math.sqrt(1.0 + eps * d * d) - 1.0) / eps
+    if z > p[R_ALPHA]:
+        return 0.0, 0.0
+    rho, drho = _bump_scalar(z / p[R_ALPHA], p[H_ALPHA])
+    a, b = p[A], p[B]
+    y = z - p[D_ALPHA] + p[C]
+    q = 1.0 + y * y
+    f = 0.5 * ((a + b) * y / math.sqrt(q) + (a - b))
+    df = drho / p[R_ALPHA] * f + rho * 0.5 * (a + b) / (q * math.sqrt(q))
+    return _sigma_radial(rho * f, df, p[C_ALPHA], d, eps)
+
+
+@dataclass(frozen=True)
+class Olfati2006:
+    """Parameters of the alpha-lattice (the scenario's ``[field]`` section).
+
+    Attributes:
+        a, b: the action function's gains, 0 < a <= b (eq. 15) [1].
+        h_alpha, h_beta: the bump functions' plateaus, in [0, 1) (eqs. 10, 56).
+        eps: the sigma-norm's parameter [1/m] (eq. 8), > 0.
+        kappa: interaction range / desired distance, ``r = kappa d`` (> 1).
+        c_alpha: gain of the neighbour term [m/s per unit of phi].
+        c_beta: gain of the obstacle term [m/s].
+        c_gamma: gain of the target term [m/s] (its saturated speed).
+        d_lim_obstacle: the beta-agents' range ``d'`` [m]: obstacles repel within it only
+            (also the repulsive region that the model, the geometry check and phases read).
+        sensing_range: neighbours and obstacles farther than this are not sensed [m]; the
+            default 6 m is ``r = kappa d`` for the default ``d = 5`` m (it must be >= r to see
+            every alpha-neighbour, and >= d_lim_obstacle to feel every beta-agent).
+
+    The desired distance ``d`` is the formation's (``formation.desired_distance``).
+    """
+
+    a: float = 5.0
+    b: float = 5.0
+    h_alpha: float = 0.2
+    h_beta: float = 0.9
+    eps: float = 0.1
+    kappa: float = 1.2
+    c_alpha: float = 0.5
+    c_beta: float = 5.0
+    c_gamma: float = 0.5
+    d_lim_obstacle: float = 3.0
+    sensing_range: float = 6.0
+    kind: str = dataclasses.field(default=NAME, kw_only=True)
+
+    def __post_init__(self) -> None:
+        check_kind("field", self.kind, NAME)
+        for key, strict in (("a", True), ("b", True), ("eps", True), ("c_alpha", False),
+                            ("c_beta", False), ("c_gamma", False),
+                            ("d_lim_obstacle", True)):  # fmt: skip
+            value = number(f"field.{key}", getattr(self, key), low=0.0, strict=strict)
+            object.__setattr__(self, key, value)
+        if self.a > self.b:
+            raise ConfigError(
+                f"field.a must be <= field.b (phi(0) = 0 needs 0 < a <= b), got a = {self.a:g} "
+                f"and b = {self.b:g}"
+            )
+        for key in ("h_alpha", "h_beta"):
+            value = number(f"field.{key}", getattr(self, key), low=0.0, strict=False, high=1.0)
+            if value >= 1.0:
+                raise ConfigError(f"field.{key} must be in [0, 1), got {value:g}")
+            object.__setattr__(self, key, value)
+        kappa = number("field.kappa", self.kappa, low=1.0, strict=True)
+        object.__setattr__(self, "kappa", kappa)
+        sensing = number("field.sensing_range", self.sensing_range, low=0.0, allow_inf=True)
+        object.__setattr__(self, "sensing_range", sensing)
+
+    def reference(self, pos, vel, target, obstacles, *, d_des: float = 5.0):
+        """(v_ref (N, 2) [m/s], dv_ref (N, 2) [m/s^2]) for pos, vel (N, 2), target (2,),
+        obstacles (M, 2) and the desired distance ``d_des`` [m] (default 5 m)."""
+        pos, vel, target, obstacles = as_state(pos, vel, target, obstacles)
+        d_des = number("formation.desired_distance", d_des, low=0.0, strict=True)
+        return kernel(pos, vel, target, obstacles, self.pack(d_des)[1])
+
+    def pack(self, d_des: float) -> tuple[int, tuple[float, ...]]:
+        """``(CODE, p)`` with ``p`` indexed by the module's constants (``D_ALPHA``, ...): the
+        sigma-norms ``d_a, r_a, d_b`` and ``c`` precomputed."""
+        eps = self.eps
+
+        def s(z):
+            return (math.sqrt(1.0 + eps * z * z) - 1.0) / eps
+
+        d = float(d_des)
+        c = abs(self.a - self.b) / math.sqrt(4.0 * self.a * self.b)
+        return CODE, (d, s(d), s(self.kappa * d), self.a, self.b, c, self.h_alpha, self.h_beta,
+                      eps, self.c_alpha, self.c_beta, self.c_gamma, s(self.d_lim_obstacle),
+                      self.sensing_range)  # fmt: skip
+
+
+KIND = register(
+    Kind(
+        family="field",
+        name=NAME,
+        params=Olfati2006,
+        summary="alpha-lattice of Olfati-Saber 2006 (sigma-norm, bump, beta/gamma agents)",
+        doc="docs/fields/olfati2006.md",
+        pack=Olfati2006.pack,
+    )
+)
