@@ -33,6 +33,7 @@ FIELDS = {
     "elkilany2020": ["field.kind=elkilany2020"],
     "merheb2018": ["field.kind=merheb2018"],
     "merheb2018_printed": ["field.kind=merheb2018", "field.variant=printed"],
+    "olfati2006": ["field.kind=olfati2006"],
 }
 RANDOM = [  # two random starts (seeded) with a finite sensing range
     ["robots.initial=[[-3.1, 8.4], [2.2, -9.7], [-11.5, -0.6], [6.0, 3.3]]",
@@ -73,6 +74,28 @@ def test_compiled_run_equals_numpy(field, controller, scene):
     np.testing.assert_allclose(tb.u, ta.u, rtol=0, atol=1e-8)  # [N], gains up to 8 N s/m
     assert a.phases.to_dict() == b.phases.to_dict() or _same_phases(a.phases, b.phases)
     assert ta.collisions == tb.collisions
+
+
+def crowd(n_obstacles):
+    """30 robots in range of each other and ``n_obstacles`` obstacles around them (from
+    onboard.OBSTACLE_GRID_MIN on, sensed through the static grid)."""
+    ring = [(17.0 * math.cos(a) - 2.5, 17.0 * math.sin(a) - 5.0)
+            for a in np.linspace(0.0, 2 * math.pi, n_obstacles, endpoint=False)]  # fmt: skip
+    obstacles = "[" + ", ".join(f"{{position = [{x:.3f}, {y:.3f}]}}" for x, y in ring) + "]"
+    return ["target.position=[20.0, 0.0]", "robots.count=30",
+            "robots.region=[[-15.0, -20.0], [10.0, 10.0]]", "robots.min_spacing=2.0",
+            "field.sensing_range=6.0", f"obstacles={obstacles}", "duration=3.0"]  # fmt: skip
+
+
+@pytest.mark.parametrize("n_obstacles", [4, onboard.OBSTACLE_GRID_MIN + 4])
+@pytest.mark.parametrize("field", ["elkilany2020", "olfati2006"])
+def test_compiled_grid_run_equals_numpy(field, n_obstacles):
+    """The compiled cell grid (a finite range) against the NumPy all-pairs reference."""
+    s = load_scenario("swarm100", [*FIELDS[field], "controller.kind=smc", *crowd(n_obstacles)])
+    a, b = run_scenario(s, backend="numpy"), run_scenario(s, backend="numba")
+    assert np.abs(a.trajectory.pos - b.trajectory.pos).max() <= 1e-9  # [m]
+    np.testing.assert_allclose(b.trajectory.v_ref, a.trajectory.v_ref, rtol=0, atol=1e-9)
+    assert np.abs(a.trajectory.v_ref).max() > 0.5
 
 
 def _same_phases(pa, pb):

@@ -234,9 +234,9 @@ class Olfati2006:
     h_beta: float = 0.9
     eps: float = 0.1
     kappa: float = 1.2
-    c_alpha: float = 0.5
+    c_alpha: float = 1.0
     c_beta: float = 5.0
-    c_gamma: float = 0.5
+    c_gamma: float = 1.0
     d_lim_obstacle: float = 3.0
     sensing_range: float = 6.0
     kind: str = dataclasses.field(default=NAME, kw_only=True)
