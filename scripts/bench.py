@@ -4,7 +4,9 @@
 
 step:    µs per physics step of a full recorded run (callbacks installed: friction, field,
          controller, drive limits; every sample kept, contacts and divergence checked) against a
-         bare ``mj_step`` of the same compiled model stepped in C, N = 3, 30, 300.
+         bare ``mj_step`` of the same compiled model stepped in C, N = 3, 30, 300; then
+         with a 6 m sensing range (the cell grid), N = 300 and 1000, Elkilany and the
+         alpha-lattice, compiled only (model build outside the timed part).
 compile: cold (empty cache) and warm compile of the C callbacks, each in a new process.
 many:    paper-scenario runs/s: NumPy vs compiled, and compiled worlds on 1 and 2 threads.
 rerun: recording overhead, run with rerun recording / run without (paper scenario).
@@ -24,7 +26,7 @@ import time  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjswarm.scenarios import layout, with_changes
+from mjswarm.scenarios import layout, load_scenario, with_changes
 from mjswarm.sim.model import build_model, initial_data
 
 
@@ -62,6 +64,37 @@ def bench_step(quick: bool) -> None:
                 best = min(best, 1e6 * (time.perf_counter() - start) / steps)
             row += f" {best:12.2f} {best / bare:6.1f}"
         print(row)
+    bench_step_range(quick)
+
+
+def bench_step_range(quick: bool) -> None:
+    """The compiled full run with a sensing range (cell grid) against a bare ``mj_step``."""
+    from mjswarm.sim.engine import available
+    from mjswarm.studies.run import make_simulation
+
+    if not available():
+        return
+    print("the same with field.sensing_range = 6 m (cell grid), compiled, robots about d apart")
+    print(f"{'N':>5} {'field':>12} {'bare mj_step [us]':>18} {'numba [us]':>11} {'ratio':>6}")
+    for n in (300, 1000):
+        steps = {300: 2000, 1000: 1000}[n] // (4 if quick else 1)
+        half = 2.5 * n**0.5  # [m] a square of side 5 sqrt(N): one robot per 25 m^2
+        for kind in ("elkilany2020", "olfati2006"):
+            scenario = load_scenario("swarm100", [
+                f"duration={steps * 0.001}", f"field.kind={kind}", "field.sensing_range=6.0",
+                f"robots.count={n}", f"robots.region=[[{-half}, {-half}], [{half}, {half}]]",
+                "robots.min_spacing=2.0", "target.position=[0.0, 0.0]", "obstacles=[]",
+            ])  # fmt: skip
+            model = build_model(scenario)
+            bare = min(_bare_us(model, steps) for _ in range(2))
+            make_simulation(scenario, model=model, backend="numba")  # compile / load once
+            best = np.inf
+            for _ in range(2):
+                sim = make_simulation(scenario, model=model, backend="numba")
+                start = time.perf_counter()
+                sim.run()
+                best = min(best, 1e6 * (time.perf_counter() - start) / steps)
+            print(f"{n:5d} {kind:>12} {bare:18.2f} {best:11.2f} {best / bare:6.1f}")
 
 
 def bench_compile(quick: bool) -> None:
