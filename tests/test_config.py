@@ -27,7 +27,10 @@ BAD = [
     (["plant.mass=-1"], "plant.mass must be > 0, got -1"),
     (["plant.mass=inf"], "plant.mass must be a finite number"),
     (["plant.bogus=1"], "unknown key 'plant.bogus'; allowed here:"),
-    (["field.kind=magic"], "field.kind must be one of 'elkilany2020', 'merheb2018', got 'magic'"),
+    (
+        ["field.kind=magic"],
+        "field.kind must be one of 'elkilany2020', 'merheb2018', 'olfati2006', got 'magic'",
+    ),
     (["controller.kind=lqr"], "controller.kind must be one of 'pid', 'smc', got 'lqr'"),
     (["timestep=0"], "timestep must be > 0, got 0"),
     (["timestep=0.003"], "timestep must divide duration into whole steps"),
