@@ -451,3 +451,89 @@ def test_bad_trajectory_offline():
         ph.phases_from_trajectory([0.0, 0.0], np.zeros((2, 1, 2)), [0.0, 0.0], [], **kw)
     with pytest.raises(ValueError, match="pos must be finite"):
         ph.phases_from_trajectory([0.0], np.full((1, 1, 2), math.nan), [0.0, 0.0], [], **kw)
+
+
+# --- N robots: the proximity-graph rule and the k-d tree route -----------------------------------
+
+
+def hex_patch(rings: int) -> np.ndarray:
+    """A unit triangular lattice of ``1 + 3 rings (rings + 1)`` points (a hexagon), (N, 2)."""
+    pts = [
+        (a + 0.5 * b, b * math.sqrt(3) / 2)
+        for a in range(-rings, rings + 1)
+        for b in range(-rings, rings + 1)
+        if abs(a) <= rings and abs(b) <= rings and abs(a + b) <= rings
+    ]
+    return np.array(pts)
+
+
+def scaled_lattice(unit: np.ndarray, side: np.ndarray, drift: float = 1.5) -> np.ndarray:
+    """The lattice ``unit`` scaled by ``side`` (T,) and drifting along x: (T, N, 2)."""
+    t_idx = np.arange(side.size)[:, None, None]
+    return unit[None] * side[:, None, None] + np.array([drift, 0.0]) * 1e-3 * t_idx
+
+
+def test_lattice_gathers_when_every_proximity_edge_is_in_the_band():
+    # 7 robots: a hexagon and its centre; every edge (d < 1.2 side) has length `side`, the
+    # next pairs (sqrt(3) side) are no edges. side(t) = 5 + 1.5 exp(-t / 0.4) enters 5 + 0.1
+    # at t_c = 0.4 ln 15, as three robots do.
+    dt, amp, tau = 1e-3, 1.5, 0.4
+    t = times(2.0, dt)
+    side = 5.0 + amp * np.exp(-t / tau)
+    phases = run_both(t, scaled_lattice(hex_patch(1), side), FAR_TARGET, NO_OBSTACLES)
+    t_cross = tau * math.log(amp / 0.1)
+    assert t_cross + WINDOW - SLACK <= phases.gathering_end < t_cross + WINDOW + dt + SLACK
+    assert phases.final_nearest == pytest.approx(np.full(7, side[-1]), abs=1e-12)
+    assert phases.final_robot_robot.shape == (21,)
+    assert "12 proximity edges" in phases.events[0].detail
+
+
+def test_lattice_in_two_pieces_never_gathers():
+    # two 7-robot hexagons 40 m apart: every edge in the band, but the graph has 2 components
+    t = times(0.1, 1e-3)
+    unit = hex_patch(1)
+    side = np.full(t.size, 5.0)
+    one = scaled_lattice(unit, side)
+    pos = np.concatenate([one, one + np.array([40.0, 0.0])], axis=1)
+    assert run_both(t, pos, FAR_TARGET, NO_OBSTACLES).gathering_end is None
+    assert run_both(t, one, FAR_TARGET, NO_OBSTACLES).gathering_end == pytest.approx(WINDOW)
+
+
+def test_three_robots_keep_the_papers_every_pair_rule():
+    # a line 5 m + 5 m: both proximity edges are exact and the graph is connected, but the
+    # paper asks every pair (the ends are 10 m apart): three robots never gather
+    t = times(0.1, 1e-3)
+    pos = np.zeros((t.size, 3, 2))
+    pos[:, 1, 0], pos[:, 2, 0] = 5.0, 10.0
+    assert run_both(t, pos, FAR_TARGET, NO_OBSTACLES).gathering_end is None
+    pos4 = np.zeros((t.size, 4, 2))
+    pos4[:, 1:, 0] = [5.0, 10.0, 15.0]  # four robots: the proximity rule, a connected chain
+    assert run_both(t, pos4, FAR_TARGET, NO_OBSTACLES).gathering_end == pytest.approx(WINDOW)
+
+
+def test_tree_route_equals_every_pair_route(monkeypatch):
+    # 127 robots (a hexagon of 6 rings), jittered, converging; obstacles and target in reach
+    from mjswarm.analysis import tracker as tr
+
+    dt, amp, tau = 1e-3, 1.0, 0.02
+    t = times(0.15, dt)
+    side = 5.0 + amp * np.exp(-t / tau)
+    jitter = (
+        np.random.default_rng(3).normal(0.0, 0.01, (1, 127, 2)) * np.exp(-t / tau)[:, None, None]
+    )
+    pos = scaled_lattice(hex_patch(6), side) + jitter
+    obstacles = np.array([[0.0, 40.0], [33.0, 0.0]])
+    target = np.array([20.0, 20.0])
+    assert ph.ALL_PAIRS_MAX_ROBOTS < 127
+    by_tree = run_both(t, pos, target, obstacles)
+    for module in (ph, tr):
+        monkeypatch.setattr(module, "ALL_PAIRS_MAX_ROBOTS", 1000)
+    every = run_both(t, pos, target, obstacles)
+    assert by_tree.final_robot_robot is None and every.final_robot_robot.shape == (127 * 63,)
+    a, b = by_tree.to_dict(), every.to_dict()
+    a.pop("final_robot_robot"), b.pop("final_robot_robot")
+    assert a == b
+    assert by_tree.gathering_end is not None and by_tree.obstacle_start is not None
+    np.testing.assert_array_equal(by_tree.final_nearest, every.final_nearest)
+    assert by_tree.min_robot_robot == every.min_robot_robot == float(every.final_robot_robot.min())
+    json.dumps(a, allow_nan=False)

@@ -28,6 +28,14 @@ settling-time rule in the spirit of ``step_info``. With samples ``t_k`` (s) of r
   window lies inside the record"; with ``dt = 1 ms`` it takes 11 consecutive gathered samples.
   (With irregular sampling the gathered samples themselves must span the window.) A single robot
   has no pairs: ``gathering_end = t[0]``.
+* **Gathering of N robots.** With one desired distance for every pair, more than three robots
+  cannot all be ``d_des`` apart in the plane (the paper's Section VI), so the rule is read on
+  the proximity graph of Olfati-Saber (2006, eq. 3), edges ``d_ij < gathering_kappa * d_des``
+  (``gathering_kappa = 1.2``, his kappa): for ``N > COMPLETE_MAX_ROBOTS`` (3) a sample is
+  *gathered* when every edge satisfies ``|d_ij - d_des| <= gathering_tolerance`` and the graph
+  is connected. For ``N <= 3`` it is the paper's rule above, every pair (which, with
+  ``tolerance < (kappa - 1) d_des``, also makes every pair an edge), so three robots give
+  exactly the paper's phases. The window rule is the same for every ``N``.
 * **obstacle_start**: the first sample at which some robot is strictly inside some obstacle's
   repulsive region, ``d_io < d_lim_obstacle``. **obstacle_end**: the first later sample at
   which no robot is inside any region. Every such interval is kept in ``obstacle_intervals`` as
@@ -41,7 +49,15 @@ settling-time rule in the spirit of ``step_info``. With samples ``t_k`` (s) of r
 * A phase that never happened is ``None``.
 
 Metrics: minimum ``d_ij`` over all pairs and samples (``inf`` for one robot), minimum ``d_io``
-(``inf`` without obstacles), final ``d_it`` ``(N,)`` and final ``d_ij`` ``(N(N-1)/2,)``.
+(``inf`` without obstacles), final ``d_it`` ``(N,)``, final ``d_ij`` ``(N(N-1)/2,)`` and each
+robot's final nearest-neighbour distance ``(N,)``.
+
+Scaling (:mod:`mjswarm.analysis.pairs`): up to ``ALL_PAIRS_MAX_ROBOTS`` (100) robots every pair
+is measured at every sample (vectorised over time, in chunks); above it a k-d tree gives the
+proximity edges and nearest neighbours of each sample (``O(N log N)``), ``min_robot_robot`` is
+the smallest nearest-neighbour distance (the same number), and ``final_robot_robot`` is
+``None``: its ``N(N-1)/2`` distances (half a million at 1000 robots) are not kept, the final
+nearest-neighbour distances stand for them.
 
 Two independent implementations give bit-identical results:
 :class:`~mjswarm.analysis.tracker.PhaseTracker` (in :mod:`mjswarm.analysis.tracker`, re-exported
@@ -60,11 +76,23 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mjswarm.analysis.pairs import (
+    ALL_PAIRS_MAX_ROBOTS,
+    COMPLETE_MAX_ROBOTS,
+    connected,
+    nearest_from_pairs,
+    norms,
+    tree_sample,
+)
+
 if TYPE_CHECKING:
     from mjswarm.analysis.tracker import PhaseTracker
 
 __all__ = [
+    "ALL_PAIRS_MAX_ROBOTS",
     "AVOIDANCE",
+    "COMPLETE_MAX_ROBOTS",
+    "GATHERING_KAPPA",
     "DEPLOYED",
     "DEPLOYMENT",
     "EVENT_KINDS",
@@ -80,6 +108,8 @@ __all__ = [
 ]
 
 TIME_TOL = 1e-9  # [s] slack on time comparisons, so that 11 samples at dt = 1 ms span 0.01 s
+GATHERING_KAPPA = 1.2  # proximity range / d_des of the N-robot gathering rule (Olfati-Saber 2006)
+_CHUNK_DISTANCES = 1 << 21  # pair distances per chunk of the vectorised route (16 MB of floats)
 
 # Phase labels of phase_at(); a later phase of the paper's sequence wins where phases overlap.
 GATHERING = 0
@@ -137,8 +167,10 @@ class Phases:
         min_robot_obstacle: Minimum robot–obstacle distance, ``inf`` without obstacles.
         final_robot_target: Robot–target distances at the last sample, ``(N,)``.
         final_robot_robot: Robot–robot distances at the last sample, ``(N(N-1)/2,)`` in
-            ``np.triu_indices(N, 1)`` order.
+            ``np.triu_indices(N, 1)`` order; ``None`` above ``ALL_PAIRS_MAX_ROBOTS`` robots.
         events: Every phase change in time order (same-sample ties in :data:`EVENT_KINDS` order).
+        final_nearest: Each robot's nearest-neighbour distance at the last sample, ``(N,)``
+            (``inf`` for one robot).
     """
 
     gathering_end: float | None
@@ -150,8 +182,9 @@ class Phases:
     min_robot_robot: float
     min_robot_obstacle: float
     final_robot_target: NDArray[np.float64]
-    final_robot_robot: NDArray[np.float64]
+    final_robot_robot: NDArray[np.float64] | None
     events: tuple[PhaseEvent, ...] = field(default=())
+    final_nearest: NDArray[np.float64] | None = None
 
     @property
     def obstacle_duration(self) -> float | None:
@@ -172,7 +205,11 @@ class Phases:
 
         JSON has no infinity, so ``min_robot_robot`` / ``min_robot_obstacle`` are ``None`` when
         they are ``inf`` (one robot / no obstacles). Intervals become ``[start, end]`` lists.
+        ``final_nearest_neighbour`` holds the min, mean and max of :attr:`final_nearest`
+        (``None`` for one robot), ``final_robot_robot`` is ``None`` above
+        ``ALL_PAIRS_MAX_ROBOTS`` robots.
         """
+        rr = self.final_robot_robot
         return {
             "gathering_end": self.gathering_end,
             "obstacle_start": self.obstacle_start,
@@ -185,9 +222,20 @@ class Phases:
             "min_robot_robot": _finite_or_none(self.min_robot_robot),
             "min_robot_obstacle": _finite_or_none(self.min_robot_obstacle),
             "final_robot_target": [float(d) for d in self.final_robot_target],
-            "final_robot_robot": [float(d) for d in self.final_robot_robot],
+            "final_robot_robot": None if rr is None else [float(d) for d in rr],
+            "final_nearest_neighbour": _nearest_stats(self.final_nearest),
             "events": [event.to_dict() for event in self.events],
         }
+
+
+def _nearest_stats(nearest: NDArray[np.float64] | None) -> dict | None:
+    if nearest is None or nearest.size < 2:
+        return None
+    return {
+        "min": float(nearest.min()),
+        "mean": float(nearest.mean()),
+        "max": float(nearest.max()),
+    }
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -201,7 +249,8 @@ def _check_params(
     d_lim_obstacle: float,
     deploy_distance: float,
     settle_band: float,
-) -> tuple[float, float, float, float, float, float]:
+    gathering_kappa: float = GATHERING_KAPPA,
+) -> tuple[float, float, float, float, float, float, float]:
     checks = (
         ("desired_distance", desired_distance, "> 0 [m]", lambda x: x > 0),
         ("gathering_tolerance", gathering_tolerance, ">= 0 [m]", lambda x: x >= 0),
@@ -209,6 +258,7 @@ def _check_params(
         ("d_lim_obstacle", d_lim_obstacle, "> 0 [m]", lambda x: x > 0),
         ("deploy_distance", deploy_distance, "> 0 [m]", lambda x: x > 0),
         ("settle_band", settle_band, "> 0 (relative)", lambda x: x > 0),
+        ("gathering_kappa", gathering_kappa, "> 1 (range / d_des)", lambda x: x > 1),
     )
     out = []
     for name, value, allowed, ok in checks:
@@ -238,9 +288,16 @@ def _check_points(name: str, value: ArrayLike, shape: str) -> NDArray[np.float64
 
 
 # Event details, shared by both implementations so that their events compare equal.
-def _detail_gathering(n_pairs: int, max_dev: float, d_des: float, tol: float) -> str:
+def _detail_gathering(
+    n_pairs: int, max_dev: float, d_des: float, tol: float, r: float | None = None
+) -> str:
     if n_pairs == 0:
         return "single robot: no pairs to gather"
+    if r is not None:
+        return (
+            f"all {n_pairs} proximity edges (d_ij < {r:g} m) within {d_des:g} ± {tol:g} m, "
+            f"graph connected (max |d_ij - d_des| = {max_dev:.4f} m)"
+        )
     return (
         f"all {n_pairs} pair distances within {d_des:g} ± {tol:g} m"
         f" (max |d_ij - d_des| = {max_dev:.4f} m)"
@@ -273,7 +330,8 @@ def _make_phases(
     min_robot_robot: float,
     min_robot_obstacle: float,
     final_robot_target: NDArray[np.float64],
-    final_robot_robot: NDArray[np.float64],
+    final_robot_robot: NDArray[np.float64] | None,
+    final_nearest: NDArray[np.float64],
     events: list[PhaseEvent],
 ) -> Phases:
     """A :class:`Phases` from either implementation's results.
@@ -285,9 +343,12 @@ def _make_phases(
     intervals = tuple((start, end) for start, end in intervals)
     first_interval = intervals[0] if intervals else (None, None)
     final_rt = final_robot_target.copy()
-    final_rr = final_robot_robot.copy()
     final_rt.setflags(write=False)
-    final_rr.setflags(write=False)
+    final_rr = None if final_robot_robot is None else final_robot_robot.copy()
+    if final_rr is not None:
+        final_rr.setflags(write=False)
+    final_nn = final_nearest.copy()
+    final_nn.setflags(write=False)
     return Phases(
         gathering_end=gathering_end,
         obstacle_start=first_interval[0],
@@ -300,6 +361,7 @@ def _make_phases(
         final_robot_target=final_rt,
         final_robot_robot=final_rr,
         events=tuple(sorted(events, key=lambda e: (e.time, _KIND_RANK[e.kind]))),
+        final_nearest=final_nn,
     )
 
 
@@ -321,6 +383,7 @@ def phases_from_trajectory(
     gathering_window: float = 0.01,
     deploy_distance: float = 2.88,
     settle_band: float = 0.02,
+    gathering_kappa: float = GATHERING_KAPPA,
 ) -> Phases:
     """Phases and metrics of a whole recorded trajectory, vectorised over time.
 
@@ -340,6 +403,8 @@ def phases_from_trajectory(
         deploy_distance: Robot–target distance that starts deployment [m].
         settle_band: Relative band around the final robot–target distances that ends
             deployment.
+        gathering_kappa: Proximity range / ``d_des`` of the N-robot gathering rule (used for
+            more than three robots).
 
     Returns:
         The phases; see the module docstring for the definitions.
@@ -347,32 +412,37 @@ def phases_from_trajectory(
     Raises:
         ValueError: On a bad parameter, shape, non-increasing ``t`` or non-finite positions.
     """
-    d_des, tol, window, radius, deploy, band = _check_params(
+    d_des, tol, window, radius, deploy, band, kappa = _check_params(
         desired_distance,
         gathering_tolerance,
         gathering_window,
         d_lim_obstacle,
         deploy_distance,
         settle_band,
+        gathering_kappa,
     )
     target = _check_points("target", target, "(2,)")
     obstacles = _check_points("obstacles", obstacles, "(M, 2)")
     t, pos = _check_trajectory(t, pos)
-    d_rr, d_ro, d_rt = _trajectory_distances(pos, target, obstacles)
+    d_ro, d_rt = _trajectory_distances(pos, target, obstacles)
+    if pos.shape[1] <= ALL_PAIRS_MAX_ROBOTS:
+        pairs = _pairs_every(pos, d_des, tol, kappa * d_des)
+    else:
+        pairs = _pairs_by_tree(pos, d_des, tol, kappa * d_des)
     events: list[PhaseEvent] = []
-    gathering_end = _gathering_end(t, d_rr, d_des, tol, window, events)
+    gathering_end = _gathering_end(t, pairs, d_des, tol, window, events)
     intervals = _obstacle_intervals(t, d_ro, radius, events) if obstacles.shape[0] else []
     deployment_start, deployment_end = _deployment(t, d_rt, deploy, band, events)
-    n_pairs = d_rr.shape[1]
     return _make_phases(
         gathering_end=gathering_end,
         intervals=intervals,
         deployment_start=deployment_start,
         deployment_end=deployment_end,
-        min_robot_robot=float(d_rr.min()) if n_pairs else math.inf,
+        min_robot_robot=pairs.min_rr,
         min_robot_obstacle=float(d_ro.min()) if d_ro.size else math.inf,
         final_robot_target=d_rt[-1],
-        final_robot_robot=d_rr[-1],
+        final_robot_robot=pairs.final_rr,
+        final_nearest=pairs.final_nearest,
         events=events,
     )
 
@@ -396,43 +466,104 @@ def _check_trajectory(
 
 def _trajectory_distances(
     pos: NDArray[np.float64], target: NDArray[np.float64], obstacles: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Robot–robot (T, P), robot–obstacle (T, N, M) and robot–target (T, N) distances [m].
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Robot–obstacle (T, N, M) and robot–target (T, N) distances [m] (``p_i - p_x``, then
+    ``sqrt(dx*dx + dy*dy)``: the tracker's floats)."""
+    d_ro = norms(pos[:, :, None, :] - obstacles[None, None, :, :])
+    d_rt = norms(pos - target)
+    return d_ro, d_rt
 
-    The full (T, N, N) difference matrix, then its upper triangle: row-major order is
-    ``np.triu_indices(N, 1)`` order, and the floats are the tracker's (``p_i - p_x``, then
-    ``sqrt(dx*dx + dy*dy)``).
-    """
-    n_robots = pos.shape[1]
-    full = pos[:, :, None, :] - pos[:, None, :, :]
-    upper = np.triu(np.ones((n_robots, n_robots), dtype=bool), k=1)
-    pair = full[:, upper]  # (T, P, 2)
-    d_rr = np.sqrt(pair[..., 0] * pair[..., 0] + pair[..., 1] * pair[..., 1])
-    rel = pos[:, :, None, :] - obstacles[None, None, :, :]
-    d_ro = np.sqrt(rel[..., 0] * rel[..., 0] + rel[..., 1] * rel[..., 1])
-    rel = pos - target
-    d_rt = np.sqrt(rel[..., 0] * rel[..., 0] + rel[..., 1] * rel[..., 1])
-    return d_rr, d_ro, d_rt
+
+@dataclass(frozen=True)
+class _PairSeries:
+    """What the robot pairs of every sample say: ``gathered`` (T,) by the rule of the module
+    docstring, ``n_pairs`` and ``max_dev`` (T,) of the pairs the rule looked at (every pair for
+    three robots or fewer, else the proximity edges), ``r`` the proximity range (``None`` for
+    the paper's every-pair rule), the minimum distance over the run, the final pairs (or
+    ``None``) and the final nearest-neighbour distances."""
+
+    gathered: NDArray[np.bool_]
+    n_pairs: NDArray[np.int64]
+    max_dev: NDArray[np.float64]
+    r: float | None
+    min_rr: float
+    final_rr: NDArray[np.float64] | None
+    final_nearest: NDArray[np.float64]
+
+
+def _pairs_every(pos: NDArray[np.float64], d_des: float, tol: float, r: float) -> _PairSeries:
+    """Every pair of every sample, vectorised over time in chunks of samples (the floats of
+    ``p_i - p_j`` do not depend on the chunking)."""
+    n_t, n = pos.shape[:2]
+    iu, ju = np.triu_indices(n, 1)
+    p = iu.size
+    complete = n <= COMPLETE_MAX_ROBOTS
+    gathered = np.zeros(n_t, dtype=bool)
+    n_pairs = np.full(n_t, p, dtype=np.int64)
+    max_dev = np.zeros(n_t)
+    min_rr, last = math.inf, np.empty(0)
+    step = max(1, _CHUNK_DISTANCES // max(p, 1))
+    for lo in range(0, n_t, step):
+        chunk = pos[lo : lo + step]
+        d = norms(chunk[:, iu] - chunk[:, ju])  # (Tc, P)
+        dev = np.abs(d - d_des)
+        if p:
+            min_rr = min(min_rr, float(d.min()))
+        last = d[-1]
+        if complete:
+            gathered[lo : lo + step] = (dev <= tol).all(axis=1)
+            if p:
+                max_dev[lo : lo + step] = dev.max(axis=1)
+            continue
+        edge = d < r
+        n_edges = edge.sum(axis=1)
+        n_pairs[lo : lo + step] = n_edges
+        max_dev[lo : lo + step] = np.where(edge, dev, 0.0).max(axis=1)
+        inband = (~edge | (dev <= tol)).all(axis=1) & (n_edges >= n - 1)
+        for k in np.flatnonzero(inband):  # connectivity only where the cheap tests pass
+            e = edge[k]
+            gathered[lo + k] = connected(n, np.stack([iu[e], ju[e]], axis=1))
+    if p == 0:
+        gathered[:] = True
+    return _PairSeries(
+        gathered, n_pairs, max_dev, None if complete else r, min_rr, last,
+        nearest_from_pairs(n, last, iu, ju),
+    )  # fmt: skip
+
+
+def _pairs_by_tree(pos: NDArray[np.float64], d_des: float, tol: float, r: float) -> _PairSeries:
+    """The proximity edges and nearest neighbours of every sample through a k-d tree."""
+    n_t, n = pos.shape[:2]
+    gathered = np.zeros(n_t, dtype=bool)
+    n_pairs = np.zeros(n_t, dtype=np.int64)
+    max_dev = np.zeros(n_t)
+    min_rr, nearest = math.inf, np.empty(0)
+    for k in range(n_t):
+        edges, d, nearest = tree_sample(pos[k], r)
+        dev = np.abs(d - d_des)
+        n_pairs[k] = d.size
+        max_dev[k] = dev.max() if d.size else 0.0
+        min_rr = min(min_rr, float(nearest.min()))
+        gathered[k] = bool((dev <= tol).all()) and connected(n, edges)
+    return _PairSeries(gathered, n_pairs, max_dev, r, min_rr, None, nearest)
 
 
 def _gathering_end(
     t: NDArray[np.float64],
-    d_rr: NDArray[np.float64],
+    pairs: _PairSeries,
     d_des: float,
     tol: float,
     window: float,
     events: list[PhaseEvent],
 ) -> float | None:
     """End of gathering from the runs of gathered samples (each knows where its run started)."""
-    n_pairs = d_rr.shape[1]
-    if n_pairs == 0:
+    if pairs.final_nearest.size == 1:  # one robot: no pairs
         gathering_end = float(t[0])
         events.append(
             PhaseEvent(gathering_end, "gathering_end", _detail_gathering(0, 0.0, d_des, tol))
         )
         return gathering_end
-    dev = np.abs(d_rr - d_des)
-    gathered = (dev <= tol).all(axis=1)
+    gathered = pairs.gathered
     starts = gathered & ~np.concatenate([[False], gathered[:-1]])
     run_start = np.maximum.accumulate(np.where(starts, np.arange(t.size), 0))
     closes = gathered & (t - t[run_start] >= window - TIME_TOL)
@@ -440,7 +571,7 @@ def _gathering_end(
     if k is None:
         return None
     gathering_end = float(t[k])
-    detail = _detail_gathering(n_pairs, float(dev[k].max()), d_des, tol)
+    detail = _detail_gathering(int(pairs.n_pairs[k]), float(pairs.max_dev[k]), d_des, tol, pairs.r)
     events.append(PhaseEvent(gathering_end, "gathering_end", detail))
     return gathering_end
 

@@ -4,7 +4,10 @@
 same :class:`~mjswarm.analysis.phases.Phases` (same floats, same events) as the offline
 :func:`~mjswarm.analysis.phases.phases_from_trajectory` on the recorded trajectory, through
 different code: running state instead of boolean masks over the whole record. The definitions of
-the phases and metrics are in :mod:`mjswarm.analysis.phases`.
+the phases and metrics are in :mod:`mjswarm.analysis.phases`. Above ``ALL_PAIRS_MAX_ROBOTS``
+robots both take each sample's proximity edges and nearest neighbours from the same k-d tree
+kernel (:func:`mjswarm.analysis.pairs.tree_sample`), so a sample of 1000 robots costs about a
+millisecond instead of half a million pair distances.
 """
 
 from __future__ import annotations
@@ -14,7 +17,15 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mjswarm.analysis.pairs import (
+    ALL_PAIRS_MAX_ROBOTS,
+    COMPLETE_MAX_ROBOTS,
+    connected,
+    nearest_from_pairs,
+    tree_sample,
+)
 from mjswarm.analysis.phases import (
+    GATHERING_KAPPA,
     TIME_TOL,
     PhaseEvent,
     Phases,
@@ -36,7 +47,8 @@ _INITIAL_CAPACITY = 1024  # rows of the deployment history before the first doub
 class PhaseTracker:
     """Online phase tracker, fed one sample at a time from inside a simulation loop.
 
-    Each :meth:`update` costs O(N² + NM) NumPy work on small arrays. The only state that grows
+    Each :meth:`update` costs O(N² + NM) NumPy work on small arrays up to
+    ``ALL_PAIRS_MAX_ROBOTS`` robots, O(N log N + NM) above. The only state that grows
     is the robot–target distance history from ``deployment_start`` on (a float array that
     doubles when full), which ``deployment_end`` needs because the final distances are known
     only at the end. :meth:`finish` does not change the tracker: it may be called mid-run for a
@@ -53,6 +65,7 @@ class PhaseTracker:
         deploy_distance: Robot–target distance that starts deployment [m].
         settle_band: Relative band around the final robot–target distances that ends
             deployment.
+        gathering_kappa: Proximity range / ``d_des`` of the N-robot gathering rule.
 
     Raises:
         ValueError: On a non-positive or non-finite parameter, or badly shaped points.
@@ -75,6 +88,7 @@ class PhaseTracker:
         gathering_window: float = 0.01,
         deploy_distance: float = 2.88,
         settle_band: float = 0.02,
+        gathering_kappa: float = GATHERING_KAPPA,
     ) -> None:
         (
             self._d_des,
@@ -83,6 +97,7 @@ class PhaseTracker:
             self._radius,
             self._deploy,
             self._band,
+            kappa,
         ) = _check_params(
             desired_distance,
             gathering_tolerance,
@@ -90,7 +105,9 @@ class PhaseTracker:
             d_lim_obstacle,
             deploy_distance,
             settle_band,
+            gathering_kappa,
         )
+        self._r = kappa * self._d_des
         self._target = _check_points("target", target, "(2,)")
         self._obstacles = _check_points("obstacles", obstacles, "(M, 2)")
         self._n_robots: int | None = None
@@ -108,8 +125,10 @@ class PhaseTracker:
         self._n_hist = 0
         # metrics
         self._min_d = np.empty(0)  # running minima of the robot-robot, robot-obstacle distances
+        self._min_rr = math.inf  # running minimum of the nearest neighbours (k-d tree route)
         self._last_rt = np.empty(0)
-        self._last_rr = np.empty(0)
+        self._last_rr: NDArray[np.float64] | None = np.empty(0)
+        self._last_nearest = np.empty(0)
         self._events: list[PhaseEvent] = []
 
     @property
@@ -120,7 +139,10 @@ class PhaseTracker:
     def _first_sample(self, n_robots: int) -> None:
         n, m = n_robots, self._obstacles.shape[0]
         self._n_robots = n
-        iu, ju = np.triu_indices(n, 1)
+        self._every_pair = n <= ALL_PAIRS_MAX_ROBOTS
+        self._complete = n <= COMPLETE_MAX_ROBOTS
+        iu, ju = np.triu_indices(n, 1) if self._every_pair else (np.empty(0, np.int64),) * 2
+        self._iu, self._ju = iu, ju
         self._n_pairs = iu.size
         # Every distance of a sample comes from one gather over the points [robots; obstacles;
         # target]: robot pairs (triu order), robot-obstacle (robot-major, (N, M)), robot-target.
@@ -167,23 +189,50 @@ class PhaseTracker:
         sq = diff * diff
         d = np.sqrt(sq[:, 0] + sq[:, 1])
         n_pairs, n_near = self._n_pairs, self._n_pairs + self._n_ro
-        d_rr = d[:n_pairs]
         d_rt = d[n_near:]
-        self._last_rr = d_rr
         self._last_rt = d_rt
         np.minimum(self._min_d, d[:n_near], out=self._min_d)
+        if self._every_pair:
+            d_rr = d[:n_pairs]
+            self._last_rr = d_rr
+            if self._gathering_end is None:
+                self._update_gathering(t, *self._pair_test(d_rr))
+        else:
+            edges, d_edges, nearest = tree_sample(pos, self._r)
+            self._last_rr = None
+            self._last_nearest = nearest
+            self._min_rr = min(self._min_rr, float(nearest.min()))
+            if self._gathering_end is None:
+                dev = np.abs(d_edges - self._d_des)
+                ok = bool((dev <= self._tol).all()) and connected(self._n_robots, edges)
+                max_dev = float(dev.max()) if dev.size else 0.0
+                self._update_gathering(t, ok, d_edges.size, max_dev)
 
-        if self._gathering_end is None:
-            self._update_gathering(t, d_rr)
         if self._n_ro:
             self._update_obstacles(t, d[n_pairs:n_near].reshape(self._n_robots, -1))
         self._update_deployment(t, d_rt)
 
-    def _update_gathering(self, t: float, d_rr: NDArray[np.float64]) -> None:
+    def _pair_test(self, d_rr: NDArray[np.float64]) -> tuple[bool, int, float]:
+        """``(gathered, pairs looked at, max |d - d_des| over them)`` of one sample's every
+        pair: the paper's rule up to three robots, the proximity graph's above."""
         dev = np.abs(d_rr - self._d_des)
-        if self._n_pairs == 0:
+        if self._complete:
+            max_dev = float(dev.max()) if self._n_pairs else 0.0
+            return bool((dev <= self._tol).all()), self._n_pairs, max_dev
+        edge = d_rr < self._r
+        dev_edges = dev[edge]
+        max_dev = float(dev_edges.max()) if dev_edges.size else 0.0
+        ok = bool((dev_edges <= self._tol).all())
+        if ok:
+            edges = np.stack([self._iu[edge], self._ju[edge]], axis=1)
+            ok = connected(self._n_robots, edges)
+        return ok, dev_edges.size, max_dev
+
+    def _update_gathering(self, t: float, ok: bool, n_pairs: int, max_dev: float) -> None:
+        if self._n_robots == 1:
             self._gathering_end = t
-        elif bool((dev <= self._tol).all()):
+            n_pairs = 0
+        elif ok:
             if self._run_start is None:
                 self._run_start = t
             if t - self._run_start >= self._window - TIME_TOL:
@@ -192,8 +241,8 @@ class PhaseTracker:
             self._run_start = None
             return
         if self._gathering_end is not None:
-            max_dev = float(dev.max()) if self._n_pairs else 0.0
-            detail = _detail_gathering(self._n_pairs, max_dev, self._d_des, self._tol)
+            r = None if self._complete else self._r
+            detail = _detail_gathering(n_pairs, max_dev, self._d_des, self._tol, r)
             self._events.append(PhaseEvent(t, "gathering_end", detail))
 
     def _update_obstacles(self, t: float, d_ro: NDArray[np.float64]) -> None:
@@ -249,14 +298,20 @@ class PhaseTracker:
             detail = _detail_deployment_end(final, self._band)
             events.append(PhaseEvent(deployment_end, "deployment_end", detail))
         pairs, near = self._min_d[: self._n_pairs], self._min_d[self._n_pairs :]
+        if self._every_pair:
+            min_rr = float(pairs.min()) if pairs.size else math.inf
+            nearest = nearest_from_pairs(self._n_robots, self._last_rr, self._iu, self._ju)
+        else:
+            min_rr, nearest = self._min_rr, self._last_nearest
         return _make_phases(
             gathering_end=self._gathering_end,
             intervals=self._intervals,
             deployment_start=self._deployment_start,
             deployment_end=deployment_end,
-            min_robot_robot=float(pairs.min()) if pairs.size else math.inf,
+            min_robot_robot=min_rr,
             min_robot_obstacle=float(near.min()) if near.size else math.inf,
             final_robot_target=self._last_rt,
             final_robot_robot=self._last_rr,
+            final_nearest=nearest,
             events=events,
         )
