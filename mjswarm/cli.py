@@ -140,6 +140,8 @@ def _check_run_outputs(args: argparse.Namespace) -> None:
         check_output_file(args.video, what="--video", suffixes=(".mp4",))
     if args.rrd:
         check_output_file(args.rrd, what="--rrd")
+    if args.figures:
+        check_output_dir(args.figures, what="--figures")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -165,6 +167,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
             stem = name if len(results) > 1 else None
             for path in write_run_outputs(result, args.out, stem=stem):
+                print(f"wrote {path}", file=sys.stderr)
+        if args.figures:
+            from mjswarm.output.figures import write_formation_figures
+
+            stem = name if len(results) > 1 else None
+            for path in write_formation_figures(result, args.figures, stem=stem):
                 print(f"wrote {path}", file=sys.stderr)
     if args.video:
         _run_video(args, results)
@@ -455,6 +463,12 @@ def _parser_run(sub) -> None:
     p.add_argument("--viewer", action="store_true", help="stream to a local rerun viewer")
     p.add_argument("--connect", metavar="URL", help="stream to a running rerun viewer (gRPC)")
     p.add_argument("--video", metavar="FILE.mp4", help="render an mp4 (a grid with --compare)")
+    p.add_argument(
+        "--figures",
+        metavar="DIR",
+        help="write the formation figures: formation.png (final edges coloured by error), "
+        "neighbours.png (neighbour distances), lattice_time.png (energy, components over time)",
+    )
     p.add_argument(
         "--backend",
         choices=["numba", "numpy"],

@@ -19,9 +19,14 @@ COMBOS = [(f, c) for f in ("elkilany2020", "merheb2018") for c in ("pid", "smc")
 COMPILED_ATOL = 1e-9
 
 
+# Keys the summaries gained after the fixtures were made (issue 13's formation metrics of N
+# robots): compared elsewhere (tests/test_run.py), dropped here so every older number is checked.
+ADDED_KEYS = ("wall_time", "lattice")
+
+
 def without_wall_time(obj):
     if isinstance(obj, dict):
-        return {k: without_wall_time(v) for k, v in obj.items() if k != "wall_time"}
+        return {k: without_wall_time(v) for k, v in obj.items() if k not in ADDED_KEYS}
     if isinstance(obj, list):
         return [without_wall_time(v) for v in obj]
     return obj

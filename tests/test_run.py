@@ -132,3 +132,41 @@ def test_cli_run_bad_override_is_one_line(capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("mjswarm: error: controller.omega must be > 0")
     assert "\n" not in err
+
+
+def test_lattice_keys_of_the_paper_run():
+    # three robots: every pair is an edge; eq. 7 / d^2 = 2 sum (s_k - d)^2 / ((3 + 1) d^2)
+    result = paper_run("elkilany2020", "pid")
+    s = result.summary()
+    lat, d = s["lattice"], 5.0
+    sides = np.array(s["final_robot_robot"])
+    assert lat["final"]["energy"] == pytest.approx(2 * np.sum((sides - d) ** 2) / (4 * d * d))
+    assert lat["final"]["max_error"] == pytest.approx(np.max(np.abs(sides - d)) / d)
+    assert (lat["final"]["edges"], lat["final"]["components"], lat["final"]["within"]) == (3, 1, 1)
+    assert lat["final"]["min_separation"] == pytest.approx(sides.min(), abs=1e-12)
+    assert lat["min_separation"] == s["min_robot_robot"] and not lat["collided"]
+    assert (lat["kappa"], lat["tolerance"], lat["radius"]) == (1.2, 0.1, 0.2)
+    assert lat["samples"] == 500 and lat["collisions_max"] == 0
+    # the final triangle (6.2 % short) is a quasi-lattice, reached after gathering
+    assert s["phases"]["gathering_end"] < lat["time_to_quasi_lattice"] < s["duration"]
+    assert lat["final_nearest_neighbour"]["min"] == pytest.approx(sides.min(), abs=1e-12)
+    json.dumps(s, allow_nan=False)
+    from mjswarm.studies.run import format_summary
+
+    assert "lattice (r = 1.2 d): energy/d² 0.0058, 100 % of 3 edges" in format_summary(s)
+
+
+def test_cli_run_json_above_the_every_pair_limit(capsys):
+    # 120 robots (more than ALL_PAIRS_MAX_ROBOTS = 100): no pair list, nearest neighbours instead
+    args = ["run", "swarm12", "--set", "robots.count=120", "--set", "duration=0.3", "--json",
+            "--quiet", "--record-every", "10"]  # fmt: skip
+    assert main(args) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["n_robots"] == 120 and s["final_robot_robot"] is None
+    lat = s["lattice"]
+    nn = lat["final_nearest_neighbour"]
+    assert nn["min"] == pytest.approx(lat["final"]["min_separation"], abs=1e-12)
+    assert nn["min"] <= nn["mean"] <= nn["max"]
+    assert lat["min_separation"] <= nn["min"] and lat["min_separation"] >= 1.0 - 0.3 * 25 * 2
+    assert lat["samples"] == 31 and lat["final"]["components"] >= 1
+    assert isinstance(s["formation"]["max_relative_error_robot_robot"], float)

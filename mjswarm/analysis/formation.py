@@ -18,7 +18,11 @@ range ``r = kappa d`` (``kappa = 1.2`` in the paper, :data:`KAPPA`):
 
 :func:`snapshot` gives all of them for one sample; :func:`over_time` for a ``(T, N, 2)`` record;
 :func:`time_to_quasi_lattice` the first time from which the formation stays a connected
-quasi-lattice (:data:`ENERGY_MAX`, :data:`WITHIN_MIN`) until the end of the record. Edges come
+quasi-lattice (:data:`ENERGY_MAX`, :data:`WITHIN_MIN`) until the end of the record.
+:func:`run_report` is the formation part of a run's summary: :func:`over_time` on at most
+:data:`REPORT_SAMPLES` of the recorded samples, evenly spaced in index and always holding the
+first and the last (so the time to a quasi-lattice is resolved to ``duration / 500`` on a
+uniformly recorded run, and the final snapshot is exact). Edges come
 from a k-d tree (``scipy.spatial.cKDTree``), so a sample of 1000 robots costs about a
 millisecond. Pure NumPy/SciPy: no MuJoCo, no files.
 """
@@ -38,6 +42,8 @@ KAPPA = 1.2  # interaction range / desired distance (Olfati-Saber 2006, Section 
 TOLERANCE = 0.1  # relative band of a quasi-lattice edge: |d_ij - d| <= 0.1 d
 ENERGY_MAX = 0.01  # E / d^2 of a quasi-lattice (the acceptance of issue 13)
 WITHIN_MIN = 0.9  # fraction of edges within the band, ditto
+_SMALL_GRAPH = 64  # edges up to which components() runs a Python union-find
+REPORT_SAMPLES = 500  # samples of a run that run_report measures (evenly spaced, last included)
 
 
 def _positions(pos: ArrayLike) -> NDArray[np.float64]:
@@ -77,6 +83,22 @@ def components(n_robots: int, pairs: NDArray[np.int64]) -> int:
     ``pairs`` (P, 2); 0 robots have 0 components."""
     if n_robots == 0:
         return 0
+    if len(pairs) <= _SMALL_GRAPH:  # union-find: scipy's sparse set-up costs ~0.4 ms a call
+        parent = list(range(n_robots))
+
+        def root(i: int) -> int:
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        count = n_robots
+        for i, j in pairs.tolist():
+            a, b = root(i), root(j)
+            if a != b:
+                parent[a] = b
+                count -= 1
+        return count
     ones = np.ones(len(pairs))
     graph = coo_matrix((ones, (pairs[:, 0], pairs[:, 1])), shape=(n_robots, n_robots))
     return int(connected_components(graph, directed=False)[0])
@@ -197,3 +219,58 @@ def time_to_quasi_lattice(
         return None
     bad = np.flatnonzero(~ok)
     return float(t[bad[-1] + 1]) if len(bad) else float(t[0])
+
+
+def report_samples(n_samples: int, max_samples: int = REPORT_SAMPLES) -> NDArray[np.int64]:
+    """Indices of at most ``max_samples`` of ``n_samples`` samples, evenly spaced in index,
+    the first and the last included (every sample when there are no more)."""
+    if n_samples <= max_samples:
+        return np.arange(n_samples)
+    return np.unique(np.round(np.linspace(0, n_samples - 1, max_samples)).astype(np.int64))
+
+
+def _json_number(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def run_report(
+    t: ArrayLike,
+    pos: ArrayLike,
+    d: float,
+    *,
+    kappa: float = KAPPA,
+    radius: float = 0.0,
+    tolerance: float = TOLERANCE,
+    max_samples: int = REPORT_SAMPLES,
+) -> tuple[dict, dict[str, NDArray]]:
+    """The formation of a recorded run: ``(report, series)``.
+
+    Args:
+        t: Sample times (T,) [s]; pos: positions (T, N, 2) [m]; ``d``, ``kappa``, ``radius``,
+            ``tolerance`` as :func:`snapshot`; max_samples: see :func:`report_samples`.
+
+    Returns:
+        ``report`` (JSON-ready, NaN and inf as ``None``): the parameters, ``final`` (the
+        :class:`Snapshot` of the last sample), ``collisions_max`` (most overlapping pairs in one
+        measured sample), ``time_to_quasi_lattice`` [s] or ``None``, ``samples`` (measured);
+        ``series``: :func:`over_time` of the measured samples plus their ``t``.
+    """
+    t = np.asarray(t, dtype=float)
+    pos = np.asarray(pos, dtype=float)
+    keep = report_samples(len(t), max_samples)
+    series = over_time(pos[keep], d, kappa=kappa, radius=radius, tolerance=tolerance)
+    series["t"] = t[keep]
+    final = {k: v[-1].item() for k, v in series.items() if k != "t"}
+    report = {
+        "desired_distance": d,
+        "kappa": kappa,
+        "tolerance": tolerance,
+        "radius": radius,
+        "energy_max": ENERGY_MAX,
+        "within_min": WITHIN_MIN,
+        "final": {k: _json_number(v) if isinstance(v, float) else v for k, v in final.items()},
+        "collisions_max": int(series["collisions"].max()),
+        "time_to_quasi_lattice": time_to_quasi_lattice(series["t"], series),
+        "samples": len(keep),
+    }
+    return report, series

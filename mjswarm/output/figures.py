@@ -146,10 +146,17 @@ def _shade_phases(ax, phases: dict, t_end: float) -> None:
                    label=label)  # fmt: skip
 
 
+PLOT_ROBOTS_MAX = 20  # robots drawn in the distance panels of plot_run (the first ones)
+PLOT_PAIRS_MAX_ROBOTS = 10  # above: panel (d) shows the smallest separation, not every pair
+
+
 def distance_series(result) -> dict[str, np.ndarray]:
-    """Robot-target (T, N), nearest robot-obstacle (T, N) and robot-robot (T, P) distances."""
+    """Robot-target (T, N), nearest robot-obstacle (T, N) and robot-robot (T, P) distances,
+    for the first :data:`PLOT_ROBOTS_MAX` robots; above :data:`PLOT_PAIRS_MAX_ROBOTS` robots
+    ``robot_robot`` is the smallest separation (T', 1) on the lattice report's samples
+    ``t_rr`` (T',) instead of every pair."""
     tr, s = result.trajectory, result.scenario
-    pos = tr.pos
+    pos = tr.pos[:, :PLOT_ROBOTS_MAX]
     target = np.asarray(s.target.position)
     d_rt = np.linalg.norm(pos - target, axis=-1)
     obstacles = np.asarray([o.position for o in s.obstacles], float).reshape(-1, 2)
@@ -157,9 +164,15 @@ def distance_series(result) -> dict[str, np.ndarray]:
         d_ro = np.linalg.norm(pos[:, :, None, :] - obstacles[None, None], axis=-1).min(axis=-1)
     else:
         d_ro = np.full(d_rt.shape, np.inf)
+    if s.n_robots > PLOT_PAIRS_MAX_ROBOTS:
+        series = result.lattice[1]
+        d_rr = series["min_separation"][:, None]
+        return {"robot_target": d_rt, "robot_obstacle": d_ro, "robot_robot": d_rr, "pairs": None,
+                "t_rr": series["t"]}  # fmt: skip
     i, j = np.triu_indices(s.n_robots, 1)
     d_rr = np.linalg.norm(pos[:, i] - pos[:, j], axis=-1)
-    return {"robot_target": d_rt, "robot_obstacle": d_ro, "robot_robot": d_rr, "pairs": (i, j)}
+    return {"robot_target": d_rt, "robot_obstacle": d_ro, "robot_robot": d_rr, "pairs": (i, j),
+            "t_rr": tr.t}  # fmt: skip
 
 
 def _draw_paths(ax, result, *, title: str) -> None:
@@ -212,18 +225,21 @@ def plot_run(result, path, *, title: str | None = None) -> str:
         (axes[1, 1], dist["robot_robot"], "(d) robot–robot distance",
          [(s.formation.desired_distance, "desired d_des")]),
     ]  # fmt: skip
-    i_idx, j_idx = dist["pairs"]
+    i_idx, j_idx = dist["pairs"] if dist["pairs"] is not None else (None, None)
     for ax, series, name, refs in panels:
         _shade_phases(ax, phases, t_end)
         if series.shape[1] and np.isfinite(series).any():
             for k in range(series.shape[1]):
-                if name.startswith("(d)"):
+                if name.startswith("(d)") and i_idx is None:
+                    label, colour = "smallest separation", "C0"
+                elif name.startswith("(d)"):
                     label = f"robots {i_idx[k] + 1}–{j_idx[k] + 1}" if k < 10 else None
                     colour = f"C{k % 10}"
                 else:
                     label = f"robot {k + 1}" if k < 10 else None
                     colour = palette.rgba(palette.robot_rgb(k))
-                ax.plot(tr.t, series[:, k], color=colour, lw=1.2, label=label)
+                t_axis = dist["t_rr"] if name.startswith("(d)") else tr.t
+                ax.plot(t_axis, series[:, k], color=colour, lw=1.2, label=label)
         for value, label in refs:
             ax.axhline(value, color="k", ls="--", lw=1, label=f"{label} = {value:g} m")
         ax.set(xlabel="time [s]", ylabel="distance [m]", title=name)
@@ -242,3 +258,128 @@ def plot_paths(results, path, *, titles, suptitle: str | None = None) -> str:
     if suptitle:
         fig.suptitle(suptitle)
     return _save(fig, path)
+
+
+# --- the formation of N robots -----------------------------------------------------------------
+
+FORMATION_DPI = 100  # the formation figures are figsize * 100 pixels exactly (no tight crop)
+ERROR_LIMIT = 0.25  # colour-bar range of the relative edge error (d_ij - d) / d: ±25 %
+ERROR_CMAP = "coolwarm"  # blue: too close, red: too far
+
+
+def _save_exact(fig, path: str | os.PathLike) -> str:
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=FORMATION_DPI)
+    finally:
+        plt.close(fig)
+    return str(path)
+
+
+def _final_edges(result):
+    """The final proximity edges (E, 2), their lengths (E,) [m], and the lattice report."""
+    from mjswarm.analysis import formation
+
+    report = result.lattice[0]
+    pos = result.trajectory.pos[-1]
+    edges = formation.proximity_pairs(pos, report["kappa"] * report["desired_distance"])
+    return edges, formation.pair_distances(pos, edges), report
+
+
+def plot_formation(result, path, *, title: str | None = None) -> str:
+    """The final formation: robots, target, obstacles and the proximity edges (range
+    ``kappa d``) coloured by their relative error ``(d_ij - d) / d`` with a colour bar."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import Normalize
+
+    s, pos = result.scenario, result.trajectory.pos[-1]
+    edges, dist, report = _final_edges(result)
+    d = report["desired_distance"]
+    fig, ax = plt.subplots(figsize=(8, 7), layout="constrained")
+    norm = Normalize(-ERROR_LIMIT, ERROR_LIMIT)
+    lines = LineCollection(pos[edges], cmap=ERROR_CMAP, norm=norm, linewidths=1.6)
+    lines.set_array((dist - d) / d)
+    ax.add_collection(lines)
+    bar = fig.colorbar(lines, ax=ax, shrink=0.85, extend="both")
+    bar.set_label("relative edge error (d_ij - d) / d")
+    for k in (-report["tolerance"], report["tolerance"]):
+        bar.ax.axhline(k, color="k", lw=0.8)
+    ms = max(1.5, 6.0 - 1.5 * np.log10(max(len(pos), 1)))
+    ax.plot(pos[:, 0], pos[:, 1], "o", color="0.2", ms=ms, label=f"{len(pos)} robots")
+    for k, ob in enumerate(s.obstacles):
+        ax.plot(*ob.position, "kx", ms=8, mew=2, label="obstacle" if k == 0 else None)
+    ax.plot(*s.target.position, "*", color=palette.rgba(palette.TARGET), ms=14, label="target")
+    f = report["final"]
+    energy = "-" if f["energy"] is None else f"{f['energy']:.4f}"
+    within = "-" if f["within"] is None else f"{100 * f['within']:.0f} %"
+    ax.set(
+        xlabel="x [m]",
+        ylabel="y [m]",
+        title=title
+        or f"{s.name}: {s.field.kind} + {s.controller.kind} at t = {result.trajectory.t[-1]:g} s\n"
+        f"energy/d² {energy}, {within} of {f['edges']} edges within ±{report['tolerance']:.0%}, "
+        f"{f['components']} component(s)",
+    )
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return _save_exact(fig, path)
+
+
+def plot_neighbour_distances(result, path) -> str:
+    """Histogram of the final proximity-edge lengths [m], ``d`` and its band marked."""
+    _, dist, report = _final_edges(result)
+    d, tol = report["desired_distance"], report["tolerance"]
+    fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
+    r = report["kappa"] * d
+    if dist.size:
+        ax.hist(dist, bins=np.linspace(0.0, r, 49), color="C0", label=f"{dist.size} edges")
+    ax.axvspan(d * (1 - tol), d * (1 + tol), color="C2", alpha=0.2, label=f"±{tol:.0%} band")
+    ax.axvline(d, color="k", ls="--", lw=1.2, label=f"d = {d:g} m")
+    ax.set(xlabel="neighbour distance d_ij [m] (edges, d_ij < kappa d)", ylabel="edges",
+           title="Neighbour distances of the final formation", xlim=(0.0, r))  # fmt: skip
+    ax.legend(fontsize=8)
+    return _save_exact(fig, path)
+
+
+def plot_lattice_over_time(result, path) -> str:
+    """Deviation energy / d² (log scale, quasi-lattice bound dashed), fraction of edges within
+    the band, and components of the proximity graph against time."""
+    report, series = result.lattice
+    t = series["t"]
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True, layout="constrained")
+    energy = np.where(series["energy"] > 0, series["energy"], np.nan)
+    if np.isfinite(energy).any():
+        axes[0].semilogy(t, energy, color="C0")
+    else:  # no edge with an error at any sample: a flat zero
+        axes[0].plot(t, series["energy"], color="C0")
+    axes[0].axhline(report["energy_max"], color="k", ls="--", lw=1,
+                    label=f"quasi-lattice: ≤ {report['energy_max']:g}")  # fmt: skip
+    axes[0].set(ylabel="energy / d²", title="Formation over time")
+    axes[1].plot(t, series["within"], color="C2")
+    axes[1].axhline(report["within_min"], color="k", ls="--", lw=1,
+                    label=f"quasi-lattice: ≥ {report['within_min']:.0%}")  # fmt: skip
+    axes[1].set(ylabel=f"edges within ±{report['tolerance']:.0%}", ylim=(-0.02, 1.02))
+    axes[2].step(t, series["components"], where="post", color="C3", label="proximity graph")
+    axes[2].set(ylabel="components", xlabel="time [s]")
+    axes[2].set_ylim(bottom=0)
+    t_q = report["time_to_quasi_lattice"]
+    for ax in axes:
+        if t_q is not None:
+            ax.axvline(t_q, color="C1", lw=1, label=f"quasi-lattice from {t_q:.2f} s")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    return _save_exact(fig, path)
+
+
+def write_formation_figures(result, out_dir, *, stem: str | None = None) -> list[str]:
+    """``formation.png``, ``neighbours.png`` and ``lattice_time.png`` in ``out_dir`` (names
+    prefixed with ``stem_`` when given)."""
+    out = Path(out_dir)
+    prefix = f"{stem}_" if stem else ""
+    return [
+        plot_formation(result, out / f"{prefix}formation.png"),
+        plot_neighbour_distances(result, out / f"{prefix}neighbours.png"),
+        plot_lattice_over_time(result, out / f"{prefix}lattice_time.png"),
+    ]

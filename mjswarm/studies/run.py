@@ -5,6 +5,12 @@ recorded trajectory (:func:`offline_phases`, which equals the online tracker exa
 a :class:`RunResult` whose ``summary()`` is what ``mjswarm run --json`` prints (seconds and
 metres; ``None`` for a phase that never happened). :func:`run_many` runs several worlds on threads.
 
+The summary's ``lattice`` section measures the formation of any number of robots
+(:func:`mjswarm.analysis.formation.run_report`: Olfati-Saber's proximity graph at
+``kappa d_des``, deviation energy / d², edges within ±10 % of ``d_des``, components, separation,
+time to a quasi-lattice) on at most 500 of the recorded samples; ``min_separation`` and
+``collided`` there come from the phases, which look at every recorded sample.
+
 Backends (``backend=`` of :func:`make_simulation` and :func:`run_scenario`): ``"numba"`` runs the
 on-board loop in the compiled C callbacks of :mod:`mjswarm.sim.engine`; ``"numpy"`` runs the
 kinds' NumPy kernels in Python callbacks, the readable reference (the same trajectory within
@@ -14,6 +20,7 @@ have compiled kernels, and ``"numpy"`` otherwise.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -23,6 +30,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from mjswarm.analysis import formation
 from mjswarm.analysis.phases import EVENT_KINDS, Phases, PhaseTracker, phases_from_trajectory
 from mjswarm.robot import law
 from mjswarm.robot.fields import clip_speed
@@ -171,10 +179,19 @@ class RunResult:
     phases: Phases
     wall_time: float  # [s]
 
+    @functools.cached_property
+    def lattice(self) -> tuple[dict, dict[str, np.ndarray]]:
+        """``(report, series)`` of the formation (:func:`lattice_report`), computed once."""
+        return lattice_report(self.scenario, self.trajectory, self.phases)
+
     def summary(self) -> dict[str, Any]:
         """The run's JSON summary (``mjswarm run --json``)."""
         s, tr, ph = self.scenario, self.trajectory, self.phases
         d = ph.to_dict()
+        lattice = self.lattice[0]
+        rr = d["final_robot_robot"]
+        if rr is None:  # above ALL_PAIRS_MAX_ROBOTS: the final proximity edges stand for them
+            rr = [s.formation.desired_distance * (1 + (lattice["final"]["max_error"] or 0.0))]
         return {
             "scenario": s.name,
             "field": s.field.kind,
@@ -189,7 +206,7 @@ class RunResult:
             "min_robot_robot": d["min_robot_robot"],
             "min_robot_obstacle": d["min_robot_obstacle"],
             "formation": formation_verdict(
-                d["final_robot_robot"],
+                rr,
                 d["final_robot_target"],
                 s.formation.desired_distance,
                 s.target.deploy_distance,
@@ -198,7 +215,27 @@ class RunResult:
             "max_force": float(np.linalg.norm(tr.u, axis=-1).max()),
             "max_speed": float(np.linalg.norm(tr.vel, axis=-1).max()),
             "wall_time": round(self.wall_time, 3),
+            "lattice": lattice,
         }
+
+
+def lattice_report(
+    scenario: Scenario, traj: Trajectory, phases: Phases
+) -> tuple[dict, dict[str, np.ndarray]]:
+    """The formation of a run (the summary's ``lattice``) and its series over the measured
+    samples: :func:`~mjswarm.analysis.formation.run_report` at the desired distance with the
+    robots' radius, plus the minimum separation over every recorded sample (from the phases),
+    whether two robots' spheres ever overlapped (``collided``) and the final nearest-neighbour
+    distances."""
+    radius = scenario.plant.radius
+    report, series = formation.run_report(
+        traj.t, traj.pos, scenario.formation.desired_distance, radius=radius
+    )
+    min_sep = phases.min_robot_robot
+    report["min_separation"] = min_sep if math.isfinite(min_sep) else None
+    report["collided"] = bool(min_sep < 2 * radius)
+    report["final_nearest_neighbour"] = phases.to_dict()["final_nearest_neighbour"]
+    return report, series
 
 
 FORMATION_TOLERANCE = 0.10  # relative error under which a final formation counts as achieved
@@ -315,6 +352,7 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"  min robot-robot / robot-obstacle   {_num(summary['min_robot_robot'])} / "
         f"{_num(summary['min_robot_obstacle'])} m",
         _formation_line(summary),
+        _lattice_line(summary),
         f"  collisions {summary['collisions']}, max |u| {summary['max_force']:.2f} N, "
         f"max speed {summary['max_speed']:.2f} m/s, wall {summary['wall_time']:.1f} s",
     ]
@@ -329,11 +367,29 @@ def _formation_line(summary) -> str:
     return f"  formation misses the desired {want} (robot-robot / robot-target)"
 
 
-def _num(x) -> str:
-    return "-" if x is None or (isinstance(x, float) and math.isinf(x)) else f"{x:.3f}"
+def _lattice_line(summary) -> str:
+    lat = summary.get("lattice")
+    if lat is None:
+        return "  lattice: -"
+    f = lat["final"]
+    t_q = lat["time_to_quasi_lattice"]
+    return (
+        f"  lattice (r = {lat['kappa']:g} d): energy/d² {_num(f['energy'], 4)}, "
+        f"{_pct(f['within'])} of {f['edges']} edges within ±{lat['tolerance']:.0%}, "
+        f"{f['components']} component{'s' if f['components'] != 1 else ''}, "
+        f"quasi-lattice {'never' if t_q is None else f'from {t_q:.2f} s'}"
+    )
 
 
-def _span(values: list[float]) -> str:
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.0f} %"
+
+
+def _num(x, digits: int = 3) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isinf(x)) else f"{x:.{digits}f}"
+
+
+def _span(values: list[float] | None) -> str:
     if not values:
         return "-"
     lo, hi = min(values), max(values)
