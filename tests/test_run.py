@@ -156,10 +156,11 @@ def test_lattice_keys_of_the_paper_run():
     assert "lattice (r = 1.2 d): energy/d² 0.0058, 100 % of 3 edges" in format_summary(s)
 
 
-def test_cli_run_json_above_the_every_pair_limit(capsys):
+def test_cli_run_json_above_the_every_pair_limit(capsys, tmp_path):
     # 120 robots (more than ALL_PAIRS_MAX_ROBOTS = 100): no pair list, nearest neighbours instead
-    args = ["run", "swarm12", "--set", "robots.count=120", "--set", "duration=0.3", "--json",
-            "--quiet", "--record-every", "10"]  # fmt: skip
+    path = tmp_path / "swarm120.toml"
+    path.write_text('name = "swarm120"\nduration = 0.3\n[robots]\ncount = 120\n')
+    args = ["run", str(path), "--json", "--quiet", "--record-every", "10"]
     assert main(args) == 0
     s = json.loads(capsys.readouterr().out)
     assert s["n_robots"] == 120 and s["final_robot_robot"] is None
