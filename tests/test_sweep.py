@@ -846,3 +846,74 @@ def test_the_sweep_command_exits_1_while_failures_remain(tmp_path, capsys):
     assert "2 already done (2 of them failed), 0 run now (0 failed)" in captured.out
     assert "Traceback" not in captured.err
     assert "2 of 2 runs failed" in captured.err and "--retry-failed" in captured.err
+
+
+# --- the N-sweep (issue 13): swarm size x field, formation and step cost -------------------------
+
+SWARM_N_TINY = """\
+base = "swarm12"
+seed = 3
+record_every = 10
+[set]
+duration = 1.0
+timestep = 0.005
+"robots.region" = [[-10.0, -10.0], [10.0, 10.0]]   # robots.count replaces swarm12's initial
+"field.sensing_range" = 6.0
+[axes]
+"field.kind" = ["elkilany2020", "olfati2006"]
+"robots.count" = [3, 10]
+"""
+
+
+def test_swarm_n_sweep_is_10_valid_runs_at_constant_density():
+    sweep = sw.load_sweep("swarm_n")
+    assert sweep.axes["field.kind"] == ("elkilany2020", "olfati2006")
+    assert [r["count"] for r in sweep.axes["robots"]] == [10, 30, 100, 300, 1000]
+    runs = sweep.runs()
+    assert len(runs) == 10 and sw.check_runs(sweep, runs) == {}
+    target = np.array(load_scenario("swarm12").target.position)
+    for run in runs:
+        s = scenario_from_dict(sw.scenario_data(sweep.base_data, run.overrides))
+        (x0, y0), (x1, y1) = s.robots.region
+        assert s.n_robots == run.params["robots"]["count"] and s.field.sensing_range == 6.0
+        assert 30.0 <= (x1 - x0) * (y1 - y0) / s.n_robots <= 42.0  # [m^2] a robot
+        assert np.allclose([(x0 + x1) / 2, (y0 + y1) / 2], target, atol=0.3)
+        assert len(s.obstacles) == 3  # swarm12's, its 12 fixed starts replaced
+    assert sw.run_options(sweep.base_data) == {"record_every": 20}
+
+
+def test_record_every_must_be_a_positive_integer(tmp_path):
+    with pytest.raises(ConfigError, match=r"record_every must be an integer >= 1, got 0$"):
+        sw.load_sweep(
+            write(tmp_path, SWARM_N_TINY.replace("record_every = 10", "record_every = 0"))
+        )
+
+
+def test_tiny_n_sweep_rows_report_and_scaling_plot(tmp_path, capsys):
+    from PIL import Image
+
+    sweep = sw.load_sweep(write(tmp_path, SWARM_N_TINY, "tiny_n.toml"))
+    stats = sw.run_sweep(sweep, workers=2, progress=False)
+    assert (stats.done, stats.failed) == (4, 0)
+    rows = sw.read_rows(sw.default_db_path(sweep))
+    assert sorted((r["field.kind"], r["n_robots"]) for r in rows) == [
+        (f, n) for f in ("elkilany2020", "olfati2006") for n in (3, 10)
+    ]
+    for r in rows:
+        summary = json.loads(r["summary"])
+        lat = summary["lattice"]
+        assert r["step_cost"] == pytest.approx(summary["wall_time"] / 200, rel=1e-12)
+        assert r["lattice_energy"] == lat["final"]["energy"]
+        assert r["lattice_within"] == lat["final"]["within"]
+        assert r["lattice_components"] == lat["final"]["components"]
+        assert r["lattice_time"] == lat["time_to_quasi_lattice"]
+        assert lat["samples"] == 21  # 200 steps, one sample in 10 kept (record_every)
+        assert r["nn_mean"] == pytest.approx(lat["final_nearest_neighbour"]["mean"])
+    out = tmp_path / "plots"
+    by = "field.kind,robots.count"
+    assert cli(["sweep", str(sweep.path), "--report", "--by", by, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "field.kind=olfati2006, robots.count=10: 1 runs, 1 completed" in text
+    assert any(line.split()[0] == "step_cost" for line in text.splitlines() if line.strip())
+    with Image.open(out / "tiny_n_scaling.png") as im:
+        assert im.format == "PNG" and im.size == (1210, 825)  # 11 x 7.5 in at 110 dpi

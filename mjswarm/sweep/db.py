@@ -151,6 +151,9 @@ class SweepDB:
             for key in sweep.swept:
                 if key not in have:
                     c.execute(f"ALTER TABLE runs ADD COLUMN {_q(key)}")
+            for key, sqltype in _FIXED_COLUMNS:  # metrics added since the database was made
+                if key not in have:
+                    c.execute(f"ALTER TABLE runs ADD COLUMN {_q(key)} {sqltype}")
             old = c.execute("SELECT value FROM meta WHERE key = 'base'").fetchone()
             if old is not None and old[0] != base:
                 raise ConfigError(

@@ -5,6 +5,14 @@ Final errors: ``rt_error_desired = max_i |d_it - target.deploy_distance|`` and `
 = max_ij |d_ij - formation.desired_distance|`` (the paper's 0.16 m and 0.31 m, Section VI), and
 ``rt_error_eq`` / ``rr_error_eq`` against the equilibrium triangle of the scenario's own field
 (:func:`equilibrium_distances`: 2.707 m and 4.688 m for the paper's Elkilany field).
+Above 100 robots the final pair distances are not kept (:mod:`mjswarm.analysis.phases`):
+``rr_min`` is then the smallest final nearest-neighbour distance and the pair errors are empty.
+
+Formation of N robots (the summary's ``lattice``, :func:`mjswarm.analysis.formation.run_report`):
+``lattice_energy`` (deviation energy / d², eq. 7 of Olfati-Saber 2006), ``lattice_within``
+(fraction of proximity edges within ±10 % of d), ``lattice_components``, ``lattice_time``
+(time to a connected quasi-lattice) and ``nn_mean`` at the last sample. ``step_cost`` is the
+simulation's wall time per physics step, ``wall_time / round(duration / timestep)`` [s].
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 from mjswarm.analysis.phases import EVENT_KINDS
 from mjswarm.checks import ConfigError
-from mjswarm.sweep.spec import TEST_HOOKS_ENV, TEST_KILL, one_line, scenario_data
+from mjswarm.sweep.spec import TEST_HOOKS_ENV, TEST_KILL, one_line, run_options, scenario_data
 
 if TYPE_CHECKING:
     from mjswarm.scenarios.config import Scenario
@@ -50,6 +58,12 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("max_force", "REAL", "max |u| [N]"),
     ("max_speed", "REAL", "max |v| [m/s]"),
     ("wall_time", "REAL", "simulation wall time [s]"),
+    ("step_cost", "REAL", "wall time per physics step [s]"),
+    ("lattice_energy", "REAL", "final deviation energy / d^2 (Olfati-Saber eq. 7)"),
+    ("lattice_within", "REAL", "final fraction of proximity edges within 10 % of d"),
+    ("lattice_components", "INTEGER", "final components of the proximity graph"),
+    ("lattice_time", "REAL", "time to a connected quasi-lattice [s]"),
+    ("nn_mean", "REAL", "mean final nearest-neighbour distance [m]"),
 )
 METRIC_NAMES = tuple(m[0] for m in METRICS)
 
@@ -103,6 +117,8 @@ def run_metrics(summary: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
     """The :data:`METRICS` columns of one run's ``RunResult.summary()``."""
     ph = summary["phases"]
     rt, rr = summary["final_robot_target"], summary["final_robot_robot"]
+    lattice = summary.get("lattice")  # absent from summaries made before issue 13
+    nn = lattice["final_nearest_neighbour"] if lattice else None
 
     def diff(a: str, b: str) -> float | None:
         return None if ph[a] is None or ph[b] is None else ph[b] - ph[a]
@@ -121,7 +137,7 @@ def run_metrics(summary: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
         "deployment_duration": diff("deployment_start", "deployment_end"),
         "rt_min": min(rt) if rt else None,
         "rt_max": max(rt) if rt else None,
-        "rr_min": min(rr) if rr else None,
+        "rr_min": min(rr) if rr else (nn["min"] if nn else None),
         "rr_max": max(rr) if rr else None,
         "rt_error_desired": worst(rt, scenario.target.deploy_distance),
         "rr_error_desired": worst(rr, scenario.formation.desired_distance),
@@ -133,6 +149,13 @@ def run_metrics(summary: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
     for k in ("min_robot_robot", "min_robot_obstacle", "collisions", "max_force", "max_speed"):
         m[k] = summary[k]
     m["wall_time"] = summary["wall_time"]
+    m["step_cost"] = summary["wall_time"] / max(1, round(summary["duration"] / summary["timestep"]))
+    final = lattice["final"] if lattice else {}
+    m["lattice_energy"] = final.get("energy")
+    m["lattice_within"] = final.get("within")
+    m["lattice_components"] = final.get("components")
+    m["lattice_time"] = lattice["time_to_quasi_lattice"] if lattice else None
+    m["nn_mean"] = nn["mean"] if nn else None
     return m
 
 
@@ -180,7 +203,7 @@ def execute_run(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, An
             previous = mujoco.get_mju_user_warning()
             mujoco.set_mju_user_warning(lambda msg: messages.append(f"MuJoCo: {msg}"))
             try:
-                result = run_scenario(scenario)
+                result = run_scenario(scenario, **run_options(base))
             finally:
                 mujoco.set_mju_user_warning(previous)
             summary = result.summary()

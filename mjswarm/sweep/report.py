@@ -36,7 +36,20 @@ REPORT_METRICS = (
     "max_force",
     "max_speed",
     "wall_time",
+    "step_cost",
+    "lattice_energy",
+    "lattice_within",
+    "lattice_time",
+    "nn_mean",
 )
+# the panels of STEM_scaling.png: (metric, axis label, log scale)
+SCALING_PANELS = (
+    ("lattice_energy", "final deviation energy / d²", True),
+    ("lattice_within", "final edges within ±10 % of d", False),
+    ("lattice_time", "time to a quasi-lattice [s]", False),
+    ("step_cost", "wall time per physics step [s]", True),
+)
+SIZE_KEYS = ("robots", "robots.count", "n_robots")  # the swarm size, the x axis of the scaling plot
 
 
 def _stats(values: list[float]) -> dict[str, float | None]:
@@ -139,7 +152,11 @@ def write_plots(
     rows: list[dict[str, Any]], by: Iterable[str], out_dir: str | Path, stem: str
 ) -> list[Path]:
     """PNG plots (Agg): ``STEM_gathering.png``, the distribution of the gathering time per group
-    (e.g. PID vs SMC), and ``STEM_metrics.png``, box plots of the phase times and final errors."""
+    (e.g. PID vs SMC), ``STEM_metrics.png``, box plots of the phase times and final errors, and,
+    when the rows hold more than one swarm size, ``STEM_scaling.png``: formation quality
+    (energy, edges within the band), time to a quasi-lattice and step cost against N, one line
+    per group of the ``by`` keys other than the size (the median of a size's runs, every run a
+    dot)."""
     by = list(by)
     out = Path(out_dir)
     check_writable("--out", out, folder=True)
@@ -149,10 +166,41 @@ def write_plots(
     for row in rows:
         label = ", ".join(f"{k}={row.get(k)}" for k in by) or "all runs"
         groups.setdefault(label, []).append(row)
-    return [
+    paths = [
         _plot_gathering(groups, out / f"{stem}_gathering.png"),
         _plot_metrics(groups, out / f"{stem}_metrics.png"),
     ]
+    if len({r.get("n_robots") for r in rows if r["status"] == "ok"}) > 1:
+        lines: dict[str, list[dict[str, Any]]] = {}
+        for row in rows:
+            label = ", ".join(f"{k}={row.get(k)}" for k in by if k not in SIZE_KEYS)
+            lines.setdefault(label or "all runs", []).append(row)
+        paths.append(_plot_scaling(lines, out / f"{stem}_scaling.png"))
+    return paths
+
+
+def _plot_scaling(lines: dict[str, list[dict[str, Any]]], path: Path) -> Path:
+    """The :data:`SCALING_PANELS` against the number of robots (log axis), per line group."""
+    import numpy as np
+
+    fig = _figure((11, 7.5))
+    axes = fig.subplots(2, 2).ravel()
+    for (metric, label, log), ax in zip(SCALING_PANELS, axes, strict=True):
+        for k, name in enumerate(sorted(lines)):
+            done = [r for r in lines[name] if r["status"] == "ok" and r.get(metric) is not None]
+            sizes = sorted({r["n_robots"] for r in done})
+            med = [np.median([r[metric] for r in done if r["n_robots"] == n]) for n in sizes]
+            ax.plot(sizes, med, "-o", color=f"C{k}", label=name, ms=4)
+            ax.plot([r["n_robots"] for r in done], [r[metric] for r in done], ".",
+                    color=f"C{k}", alpha=0.4)  # fmt: skip
+        ax.set_xscale("log")
+        if log:
+            ax.set_yscale("log")
+        ax.set(xlabel="robots N", ylabel=label)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.suptitle("Formation and cost against swarm size")
+    return _save(fig, path)
 
 
 def _values(members: list[dict[str, Any]], metric: str) -> list[float]:

@@ -5,6 +5,7 @@ Sweep file (TOML, strict: an unknown key or a bad value is a one-line :class:`Co
     base = "paper"            # bundled scenario name, or a scenario .toml (relative to this file)
     seed = 1                  # master seed (integer >= 0) of the random draws and per-run seeds
     repeats = 1               # runs of every (axes, draw) combination, each with its own seed
+    record_every = 1          # keep one sample in so many physics steps (large or long runs)
     [set]                     # fixed overrides applied to every run (dotted keys or sub-tables)
     duration = 60.0
     "controller.kp" = 8.0
@@ -19,6 +20,10 @@ Sweep file (TOML, strict: an unknown key or a bad value is a one-line :class:`Co
     robots = 3                # positions per draw (robot positions only)
     count = 100               # number of draws (every random entry must have the same count)
     min_separation = 1.0      # [m] (robot positions only, default 1.0)
+
+A ``robots.count`` override (set, axis or random) replaces the base's ``robots.initial``: the
+runs start from ``count`` seeded random positions in ``robots.region`` (e.g. the ``swarm_n``
+sweep over N on the ``swarm12`` scenario's obstacles and target).
 
 Keys are checked against the scenario schema (:class:`mjswarm.scenarios.config.Scenario`) when the
 file is loaded; values are checked per run: a run whose scenario fails validation, or whose
@@ -61,7 +66,8 @@ MAX_RUNS = 1_000_000
 TEST_HOOKS_ENV = "MJSWARM_SWEEP_TEST_HOOKS"  # "1" enables the `_test.kill` override (tests only)
 TEST_KILL = "_test.kill"
 
-_TOP_KEYS = ("base", "seed", "repeats", "set", "axes", "random")
+_TOP_KEYS = ("base", "seed", "repeats", "record_every", "set", "axes", "random")
+RUN_OPTIONS = "_sweep"  # key of the base data holding the run options (record_every), not scenario
 _RANGE_KEYS = ("range", "num", "start", "stop", "step")
 _RANDOM_KEYS = ("random", "low", "high", "count", "robots", "min_separation")
 _RANDOM_KINDS = ("uniform",)
@@ -261,6 +267,11 @@ def sweep_from_dict(
     repeats = data.get("repeats", 1)
     if not isinstance(repeats, int) or isinstance(repeats, bool) or repeats < 1:
         raise ConfigError(f"{where}: repeats must be an integer >= 1, got {repeats!r}")
+    record_every = data.get("record_every", 1)
+    if not isinstance(record_every, int) or isinstance(record_every, bool) or record_every < 1:
+        raise ConfigError(f"{where}: record_every must be an integer >= 1, got {record_every!r}")
+    if record_every != 1:  # travels to the workers with the base (and into its identity)
+        base_data = {**base_data, RUN_OPTIONS: {"record_every": record_every}}
 
     fixed = _flatten(_table(data.get("set", {}), f"{where}: set"), "", lambda d: False)
     axes_raw = _flatten(_table(data.get("axes", {}), f"{where}: axes"), "", _is_range_spec)
@@ -532,7 +543,16 @@ def scenario_data(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, 
     section afresh; test hooks are left out); validate it with ``scenario_from_dict``."""
     from mjswarm.scenarios.config import set_values
 
+    base = {k: v for k, v in base.items() if k != RUN_OPTIONS}
+    robots = base.get("robots")
+    if overrides.get("robots.count") and isinstance(robots, dict) and "initial" in robots:
+        base["robots"] = {k: v for k, v in robots.items() if k != "initial"}
     return set_values(base, {k: v for k, v in overrides.items() if not k.startswith("_test.")})
+
+
+def run_options(base: dict[str, Any]) -> dict[str, Any]:
+    """The run options the sweep file put in the base data: ``record_every`` (default 1)."""
+    return {"record_every": 1, **base.get(RUN_OPTIONS, {})}
 
 
 def check_runs(sweep: Sweep, runs: Iterable[Run]) -> dict[str, str]:
