@@ -149,7 +149,8 @@ def run_metrics(summary: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
     for k in ("min_robot_robot", "min_robot_obstacle", "collisions", "max_force", "max_speed"):
         m[k] = summary[k]
     m["wall_time"] = summary["wall_time"]
-    m["step_cost"] = summary["wall_time"] / max(1, round(summary["duration"] / summary["timestep"]))
+    steps = round(scenario.duration / scenario.timestep)
+    m["step_cost"] = summary["wall_time"] / steps if steps > 0 else None
     final = lattice["final"] if lattice else {}
     m["lattice_energy"] = final.get("energy")
     m["lattice_within"] = final.get("within")

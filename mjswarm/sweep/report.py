@@ -119,7 +119,9 @@ def format_report(groups: list[dict[str, Any]], *, title: str = "") -> str:
     """The text tables of :func:`summarize`."""
 
     def num(x: float | None) -> str:
-        return "-" if x is None else f"{x:.3f}"
+        if x is None:
+            return "-"
+        return f"{x:.3g}" if 0 < abs(x) < 0.01 else f"{x:.3f}"  # step costs are microseconds
 
     lines = [title] if title else []
     for g in groups:
@@ -193,6 +195,11 @@ def _plot_scaling(lines: dict[str, list[dict[str, Any]]], path: Path) -> Path:
             ax.plot(sizes, med, "-o", color=f"C{k}", label=name, ms=4)
             ax.plot([r["n_robots"] for r in done], [r[metric] for r in done], ".",
                     color=f"C{k}", alpha=0.4)  # fmt: skip
+            never = [r["n_robots"] for r in lines[name] if r["status"] == "ok"
+                     and r.get(metric) is None]  # fmt: skip
+            if never:  # completed runs without a value (no quasi-lattice): x at the top
+                ax.plot(never, [0.97 - 0.03 * k] * len(never), "x", color=f"C{k}", ms=7,
+                        transform=ax.get_xaxis_transform(), label=f"{name}: never")  # fmt: skip
         ax.set_xscale("log")
         if log:
             ax.set_yscale("log")
