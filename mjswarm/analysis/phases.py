@@ -100,6 +100,7 @@ __all__ = [
     "PHASE_NAMES",
     "TIME_TOL",
     "TRAVEL",
+    "nearest_stats",
     "PhaseEvent",
     "PhaseTracker",
     "Phases",
@@ -205,9 +206,8 @@ class Phases:
 
         JSON has no infinity, so ``min_robot_robot`` / ``min_robot_obstacle`` are ``None`` when
         they are ``inf`` (one robot / no obstacles). Intervals become ``[start, end]`` lists.
-        ``final_nearest_neighbour`` holds the min, mean and max of :attr:`final_nearest`
-        (``None`` for one robot), ``final_robot_robot`` is ``None`` above
-        ``ALL_PAIRS_MAX_ROBOTS`` robots.
+        ``final_robot_robot`` is ``None`` above ``ALL_PAIRS_MAX_ROBOTS`` robots;
+        :attr:`final_nearest` is summarised by :func:`nearest_stats`.
         """
         rr = self.final_robot_robot
         return {
@@ -223,12 +223,13 @@ class Phases:
             "min_robot_obstacle": _finite_or_none(self.min_robot_obstacle),
             "final_robot_target": [float(d) for d in self.final_robot_target],
             "final_robot_robot": None if rr is None else [float(d) for d in rr],
-            "final_nearest_neighbour": _nearest_stats(self.final_nearest),
             "events": [event.to_dict() for event in self.events],
         }
 
 
-def _nearest_stats(nearest: NDArray[np.float64] | None) -> dict | None:
+def nearest_stats(nearest: NDArray[np.float64] | None) -> dict | None:
+    """``{"min", "mean", "max"}`` [m] of final nearest-neighbour distances (``None`` for fewer
+    than two robots)."""
     if nearest is None or nearest.size < 2:
         return None
     return {

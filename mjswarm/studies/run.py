@@ -31,7 +31,13 @@ import mujoco
 import numpy as np
 
 from mjswarm.analysis import formation
-from mjswarm.analysis.phases import EVENT_KINDS, Phases, PhaseTracker, phases_from_trajectory
+from mjswarm.analysis.phases import (
+    EVENT_KINDS,
+    Phases,
+    PhaseTracker,
+    nearest_stats,
+    phases_from_trajectory,
+)
 from mjswarm.robot import law
 from mjswarm.robot.fields import clip_speed
 from mjswarm.scenarios.config import ConfigError, Scenario
@@ -234,7 +240,7 @@ def lattice_report(
     min_sep = phases.min_robot_robot
     report["min_separation"] = min_sep if math.isfinite(min_sep) else None
     report["collided"] = bool(min_sep < 2 * radius)
-    report["final_nearest_neighbour"] = phases.to_dict()["final_nearest_neighbour"]
+    report["final_nearest_neighbour"] = nearest_stats(phases.final_nearest)
     return report, series
 
 
