@@ -2,9 +2,12 @@
 controllers, both backends), `mjswarm steps --json` and `mjswarm paper`'s tables.json against the
 outputs of the commit before it (tests/fixtures/pre_redesign, README there).
 
-The NumPy backend and the step study print byte-identical JSON. The compiled backend became the
-C-callback engine, which computes the same equations in scalar loops: its numbers agree within
-1e-9 (metres, seconds, newtons) with identical phase times.
+The step study prints byte-identical JSON. The NumPy backend printed byte-identical JSON on the
+machine that made the fixtures (an Intel CPU); on another CPU NumPy's SIMD kernels (``sqrt``,
+pairwise sums) may round a last bit differently (6e-15 m after an 80 s run here), so it
+is held to ``NUMPY_ATOL`` with identical phase times. The compiled backend became the C-callback
+engine, which computes the same equations in scalar loops: its numbers agree within 1e-9
+(metres, seconds, newtons) with identical phase times.
 """
 
 import json
@@ -17,6 +20,7 @@ from mjswarm.cli import main
 FIXTURES = Path(__file__).parent / "fixtures" / "pre_redesign"
 COMBOS = [(f, c) for f in ("elkilany2020", "merheb2018") for c in ("pid", "smc")]
 COMPILED_ATOL = 1e-9
+NUMPY_ATOL = 1e-10  # last-bit differences between CPUs (measured: 6e-15 on an AMD EPYC)
 
 
 # Keys the summaries gained after the fixtures were made (issue 13's formation metrics of N
@@ -56,13 +60,14 @@ def cli_json(capsys, *args):
 
 
 @pytest.mark.parametrize(("field", "controller"), COMBOS)
-def test_run_json_numpy_backend_is_byte_identical(capsys, field, controller):
+def test_run_json_numpy_backend_is_unchanged(capsys, field, controller):
     args = ["run", "--field", field, "--controller", controller, "--json", "--quiet"]
     assert main([*args, "--backend", "numpy"]) == 0
-    got = json.loads(capsys.readouterr().out)
-    want = json.loads((FIXTURES / f"run_{field}_{controller}_numpy.json").read_text())
-    got_text = json.dumps(without_wall_time(got), indent=1)
-    assert got_text == json.dumps(without_wall_time(want), indent=1)
+    got = without_wall_time(json.loads(capsys.readouterr().out))
+    want = without_wall_time(
+        json.loads((FIXTURES / f"run_{field}_{controller}_numpy.json").read_text())
+    )
+    assert_close(got, want, NUMPY_ATOL)
 
 
 @pytest.mark.parametrize(("field", "controller"), COMBOS)
