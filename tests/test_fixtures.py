@@ -3,7 +3,7 @@ controllers, both backends), `mjswarm steps --json` and `mjswarm paper`'s tables
 outputs of the commit before it (tests/fixtures/pre_redesign, README there).
 
 The step study prints byte-identical JSON. The NumPy backend printed byte-identical JSON on the
-machine that made the fixtures (an Intel CPU); on another CPU NumPy's SIMD kernels (``sqrt``,
+machine that made the fixtures; on another CPU NumPy's SIMD kernels (``sqrt``,
 pairwise sums) may round a last bit differently (6e-15 m after an 80 s run here), so it
 is held to ``NUMPY_ATOL`` with identical phase times. The compiled backend became the C-callback
 engine, which computes the same equations in scalar loops: its numbers agree within 1e-9
