@@ -145,3 +145,12 @@ def test_bad_parameters_name_the_field():
         load_scenario("paper", ["field.kind=olfati2006", "field.kappa=0.9"])
     with pytest.raises(ConfigError, match="field.eps must be > 0"):
         load_scenario("paper", ["field.kind=olfati2006", "field.eps=0"])
+
+
+def test_a_sensing_range_shorter_than_the_interaction_range_is_refused():
+    from mjswarm.scenarios.config import ConfigError, scenario_from_dict
+
+    with pytest.raises(ConfigError, match=r"field.sensing_range = 6 m .* 7.2 m"):
+        scenario_from_dict({"field": {"kind": "olfati2006"}, "formation": {"desired_distance": 6}})
+    ok = {"field": {"kind": "olfati2006", "sensing_range": 7.2}, "formation": {"desired_distance": 6}}
+    assert scenario_from_dict(ok).field.sensing_range == 7.2

@@ -287,6 +287,14 @@ def _check_geometry(s: Scenario) -> None:
             f"robots.initial[{i}] and robots.initial[{j}] overlap: {pts[i]} and {pts[j]} "
             f"are {d:.3g} m apart, robots need at least 2 * plant.radius = {2 * r:g} m"
         )
+    kappa = getattr(s.field, "kappa", None)  # a lattice field interacts out to r = kappa d
+    if kappa is not None and s.field.sensing_range < kappa * s.formation.desired_distance:
+        r = kappa * s.formation.desired_distance
+        raise ConfigError(
+            f"field.sensing_range = {s.field.sensing_range:g} m is shorter than the interaction "
+            f"range field.kappa * formation.desired_distance = {r:g} m: the robots would not "
+            f"sense every neighbour they interact with; set field.sensing_range >= {r:g}"
+        )
     xy = np.array(pts)  # (N, 2) [m]
     for j, ob in enumerate(s.obstacles):
         inside = np.flatnonzero(np.hypot(*(xy - ob.position).T) < r + ob.radius)
