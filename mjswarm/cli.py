@@ -105,6 +105,9 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         video_height=height,
         fps=args.fps,
         speed=args.speed,
+        camera=args.camera,
+        strip=not args.no_strip,
+        video_workers=args.video_workers,
         rerun=not args.no_rerun,
         quiet=args.quiet,
     )
@@ -152,6 +155,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.compare:
         runs = [(label, with_changes(base, overrides)) for label, overrides in _compare(args)]
     _check_run_outputs(args)
+    if args.video:
+        from mjswarm.output.video import check_options, check_workers
+
+        check_options(1280, 720, 30, args.camera)
+        check_workers(args.video_workers)
     recording = contextlib.nullcontext()
     if args.rrd or args.viewer or args.connect:
         from mjswarm.output.recording import Recording
@@ -225,11 +233,12 @@ def _run_video(args, results) -> None:
     from mjswarm.output.progress import Progress
     from mjswarm.output.video import render_comparison, render_video
 
+    opts = dict(speed=DEFAULT_SPEED, camera=args.camera, workers=args.video_workers)
     with Progress(f"video {args.video}", enabled=not args.quiet) as progress:
         if len(results) == 1:
-            render_video(results[0][1], args.video, progress=progress, speed=DEFAULT_SPEED)
+            render_video(results[0][1], args.video, progress=progress, **opts)
         else:
-            render_comparison(results, args.video, progress=progress, speed=DEFAULT_SPEED)
+            render_comparison(results, args.video, progress=progress, **opts)
     print(f"wrote {args.video}", file=sys.stderr)
 
 
@@ -274,9 +283,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         check_options,
         check_path,
         check_speed,
+        check_workers,
         grid_layout,
         parse_runs,
         render_comparison,
+        strip_height,
     )
     from mjswarm.scenarios import load_scenario
     from mjswarm.studies.run import run_scenario
@@ -284,8 +295,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     pairs = parse_runs(args.runs)
     check_options(args.width, args.height, args.fps, args.camera)
     check_speed(args.speed)
+    check_workers(args.video_workers)
     path = check_path(args.out)
-    grid_layout(len(pairs), args.width, args.height)
+    grid_layout(
+        len(pairs), args.width, args.height - (0 if args.no_strip else strip_height(args.height))
+    )
     scenarios = [
         load_scenario(args.scenario, [*args.set, f"field.kind={f}", f"controller.kind={c}"])
         for f, c in pairs
@@ -306,6 +320,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             progress=progress,
             antialias=args.antialias,
             speed=args.speed,
+            strip=not args.no_strip,
+            workers=args.video_workers,
         )
     print(f"wrote {path}", file=sys.stderr)
     return 0
@@ -399,6 +415,15 @@ def _sweep_report(args: argparse.Namespace, sweep, db_path) -> int:
 
 
 DEFAULT_SPEED = 4.0  # [s/s] simulated seconds per video second of the videos the CLI renders
+CAMERA_HELP = "view: fixed (the whole scenario, default), follow (tracks the swarm), perspective"
+
+
+def _add_video_view_args(p: argparse.ArgumentParser, *, workers: str) -> None:
+    """``--camera`` (checked by the video package: one line naming the allowed values) and the
+    number of rendering processes."""
+    p.add_argument("--camera", default="fixed", metavar="NAME", help=CAMERA_HELP)
+    p.add_argument(workers, dest="video_workers", type=_int, metavar="N",
+                   help="processes drawing the video's frames (default: one per CPU)")  # fmt: skip
 
 
 def _positive_int(text: str) -> int:
@@ -455,6 +480,7 @@ def _parser_run(sub) -> None:
     p.add_argument("--viewer", action="store_true", help="stream to a local rerun viewer")
     p.add_argument("--connect", metavar="URL", help="stream to a running rerun viewer (gRPC)")
     p.add_argument("--video", metavar="FILE.mp4", help="render an mp4 (a grid with --compare)")
+    _add_video_view_args(p, workers="--video-workers")
     p.add_argument(
         "--backend",
         choices=["numba", "numpy"],
@@ -491,6 +517,8 @@ def _parser_paper(sub) -> None:
     speed_help = f"simulated seconds per video second (default {DEFAULT_SPEED:g})"
     p.add_argument("--speed", type=float, default=DEFAULT_SPEED, help=speed_help)
     p.add_argument("--no-video", action="store_true", help="skip comparison.mp4")
+    _add_video_view_args(p, workers="--video-workers")
+    p.add_argument("--no-strip", action="store_true", help="no plot strip under the video")
     p.add_argument("--no-rerun", action="store_true", help="skip paper.rrd")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_cmd_paper)
@@ -503,7 +531,7 @@ def _parser_view(sub) -> None:
 
 
 def _parser_compare(sub) -> None:
-    from mjswarm.output.video import CAMERAS, DEFAULT_RUNS  # light: mujoco loads when rendering
+    from mjswarm.output.video import DEFAULT_RUNS  # light: mujoco loads when rendering
 
     p = sub.add_parser(
         "compare",
@@ -530,8 +558,9 @@ def _parser_compare(sub) -> None:
     p.add_argument("--speed", type=float, default=DEFAULT_SPEED,
                    help=f"simulated seconds per video second (default {DEFAULT_SPEED:g}: an 80 s "
                    "run plays in 20 s)")  # fmt: skip
-    p.add_argument("--camera", choices=CAMERAS, default="top", help="view (default top)")
-    p.add_argument("--antialias", action="store_true", help="multisampling (2-3x slower)")
+    _add_video_view_args(p, workers="--workers")
+    p.add_argument("--no-strip", action="store_true", help="no plot strip under the grid")
+    p.add_argument("--antialias", action="store_true", help="multisampling of the tracking views")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_cmd_compare)
 

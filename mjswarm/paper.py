@@ -71,6 +71,9 @@ class PaperOptions:
     video_height: int = 720
     fps: int = 30  # frames per video second
     speed: float = 4.0  # simulated seconds per video second: the 80 s runs play in 20 s
+    camera: str = "fixed"  # the video's view (mjswarm.output.video.CAMERAS)
+    strip: bool = True  # the robot-target distance strip under the video
+    video_workers: int | None = None  # processes drawing the frames, None: one per CPU
     rerun: bool = True
     quiet: bool = False
 
@@ -138,10 +141,11 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
     from mjswarm.studies import steps
 
     if opts.video:  # bad video options fail before any work
-        from mjswarm.output.video import check_options, check_speed
+        from mjswarm.output.video import check_options, check_speed, check_workers
 
-        check_options(opts.video_width, opts.video_height, opts.fps, "top")
+        check_options(opts.video_width, opts.video_height, opts.fps, opts.camera)
         check_speed(opts.speed)
+        check_workers(opts.video_workers)
     out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
     cache = out / ".cache"
@@ -225,6 +229,7 @@ def _video_stage(opts: PaperOptions, results: dict[str, RunResult], stages, out:
             render_comparison(
                 grid, str(out / "comparison.mp4"), width=opts.video_width,
                 height=opts.video_height, fps=opts.fps, progress=progress, speed=opts.speed,
+                camera=opts.camera, strip=opts.strip, workers=opts.video_workers,
             )  # fmt: skip
         stages.end()
     else:
@@ -435,6 +440,10 @@ def _command(opts: PaperOptions) -> str:
         parts.append(f"--video-size {opts.video_width}x{opts.video_height} --fps {opts.fps}")
     if opts.video and opts.speed != PaperOptions.speed:
         parts.append(f"--speed {opts.speed:g}")
+    if opts.video and opts.camera != PaperOptions.camera:
+        parts.append(f"--camera {opts.camera}")
+    if opts.video and not opts.strip:
+        parts.append("--no-strip")
     if not opts.rerun:
         parts.append("--no-rerun")
     return " ".join(parts)

@@ -8,7 +8,10 @@ step:    µs per physics step of a full recorded run (callbacks installed: frict
 compile: cold (empty cache) and warm compile of the C callbacks, each in a new process.
 many:    paper-scenario runs/s: NumPy vs compiled, and compiled worlds on 1 and 2 threads.
 rerun: recording overhead, run with rerun recording / run without (paper scenario).
-video: rendered frames per second at 640x480 and 1280x720 (EGL, software).
+video: frames/s of the paper's comparison grid (1280x720, 2x2 + plot strip, 20 s of video) with 1
+       and 2 worker processes and their ratio; one run's video with 3 and with 1000 robots
+       (a synthetic 1000-robot trajectory: the paper paths, offset); frames/s of one tracking
+       (follow) view at 640x480 and 1280x720 (EGL, software).
 sweep: sweep throughput in runs/s with 1 and 2 worker processes, and the ratio.
 """
 
@@ -113,13 +116,53 @@ def bench_rerun(quick: bool) -> None:
     print(f"rerun recording overhead, paper scenario {duration:g} s: {ratio:.3f} x (aim <= 1.2)")
 
 
-def bench_video(quick: bool) -> None:
-    from mjswarm.output.video import bench_fps
+def _swarm_copy(result, n: int):
+    """A RunResult of ``n`` robots for the renderer, without simulating: robot ``i`` follows
+    the paper path of robot ``i % 3`` offset by a fixed random vector (up to 4 m)."""
+    import dataclasses
 
+    from mjswarm.scenarios.config import Robots
+    from mjswarm.sim.trajectory import Trajectory
+    from mjswarm.studies.run import RunResult
+
+    tr = result.trajectory
+    step = max(1, len(tr.t) // 800)
+    offset = np.random.default_rng(0).uniform(-4.0, 4.0, (n, 2))
+    pos = tr.pos[::step, np.arange(n) % tr.pos.shape[1]] + offset
+    zeros = np.zeros_like(pos)
+    scenario = dataclasses.replace(
+        result.scenario, robots=Robots(initial=tuple(map(tuple, pos[0].tolist())))
+    )
+    return RunResult(scenario, Trajectory(tr.t[::step], pos, zeros, zeros, zeros),
+                     result.phases, 0.0)  # fmt: skip
+
+
+def bench_video(quick: bool) -> None:
+    from mjswarm.output.video import bench_fps, bench_frames
+    from mjswarm.scenarios import load_scenario
+    from mjswarm.studies.run import run_scenario
+
+    duration = 20.0 if quick else 80.0  # [s] simulated: 5 or 20 s of video at speed 4
+    grid = []
+    for field in ("elkilany2020", "merheb2018"):
+        for ctrl in ("pid", "smc"):
+            s = with_changes(load_scenario("paper"), [f"duration={duration}",
+                             f"field.kind={field}", f"controller.kind={ctrl}"])  # fmt: skip
+            grid.append((f"{field} / {ctrl}", run_scenario(s)))
+    rate = {w: bench_frames(grid, workers=w) for w in (1, 2)}
+    print(f"comparison grid 1280x720 (2x2 + strip, {duration:g} s at x4): 1 worker "
+          f"{rate[1]:.1f} frames/s, 2 workers {rate[2]:.1f} frames/s, ratio "
+          f"{rate[2] / rate[1]:.2f} (aim >= 1.7 on 2 cores)")  # fmt: skip
+    one = grid[0][1]
+    swarm = _swarm_copy(one, 1000)
+    few = bench_frames([(None, one)], workers=1, strip=False)
+    many = bench_frames([(None, swarm)], workers=1, strip=False)
+    print(f"one run 1280x720, 1 worker: 3 robots {few:.1f} frames/s, 1000 robots {many:.1f} "
+          f"frames/s, ratio {many / few:.2f} (aim >= 0.5)")  # fmt: skip
     frames = 20 if quick else 60
     for width, height in ((640, 480), (1280, 720)):
-        fps = bench_fps(width, height, frames)
-        print(f"rendered frames per second at {width}x{height}: {fps:.1f}")
+        fps = bench_fps(width, height, frames, camera="follow")
+        print(f"follow view, whole pipeline in one process, {width}x{height}: {fps:.1f} frames/s")
 
 
 def bench_sweep(quick: bool) -> None:

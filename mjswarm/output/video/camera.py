@@ -6,11 +6,17 @@ per video second, 1 by default); a run of duration ``D`` gives
 state; ``ceil(D * fps)`` frames up to one more). Positions at ``t_k`` are interpolated linearly
 between the trajectory's samples.
 
-Cameras (``camera=``): ``"top"`` (default) looks straight down and follows the swarm's bounding
-box, smoothed forward and backward in time (no lag) and then widened wherever a robot would
-leave the frame; ``"perspective"`` follows the same way from 55 degrees above the floor;
-``"fixed"`` is a still top-down view of the whole run (every robot sample, the target's
-formation circle and the repulsive regions). In every view +x points right and +y up.
+Cameras (``camera=``): ``"fixed"`` (default) is a still top-down view that frames the whole
+scenario for the whole run: every robot's path (its start included), every obstacle with its
+repulsive region (radius ``field.d_lim_obstacle``) and the target with its deploy circle
+(``target.deploy_distance``), plus a margin of ``FIXED_MARGIN`` of the view's height at the top
+and bottom for the text boxes. In a comparison grid the fixed view frames the union of every
+panel's scenario and paths, so all panels share one framing and one scale. ``"follow"`` looks
+straight down and follows the swarm's bounding box, smoothed forward and backward in time (no
+lag) and then widened wherever a robot would leave the frame; ``"perspective"`` follows the
+same way from 55 degrees above the floor. In every view +x points right and +y up;
+:func:`project_top` maps floor points to pixels in the top-down views (the overlays and the
+tests use it).
 
 Comparison grids: 2 runs side by side (1 x 2), 3-4 runs in a 2 x 2 grid. The frame is
 ``width x height``; each grid cell is ``(width // cols) x (height // rows)`` and its tile is that
@@ -27,12 +33,13 @@ from typing import Any
 
 import numpy as np
 
-CAMERAS = ("top", "perspective", "fixed")
+CAMERAS = ("fixed", "follow", "perspective")
 MACRO_BLOCK = 16  # [px] H.264 macro block; frame and tile sizes are multiples of it
 MAX_WIDTH, MAX_HEIGHT = 3840, 2160  # [px] largest frame we agree to render
 MIN_TILE = 64  # [px] smallest tile side of a comparison grid
 FOLLOW_TAU = 1.5  # [s] time constant of the following camera's smoothing
 PERSPECTIVE_ELEVATION = -55.0  # [deg]
+FIXED_MARGIN = 0.1  # fraction of the fixed view's height kept free at its top and bottom
 
 
 def check_speed(speed: Any) -> float:
@@ -42,6 +49,15 @@ def check_speed(speed: Any) -> float:
         raise ValueError(f"speed must be a positive number of simulated seconds per video "
                          f"second, got {speed!r}")  # fmt: skip
     return float(speed)
+
+
+def check_workers(workers: Any) -> int | None:
+    """The number of rendering processes (``None``: one per CPU), or a ValueError."""
+    if workers is None:
+        return None
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ValueError(f"workers must be a whole number of processes >= 1, got {workers!r}")
+    return workers
 
 
 def check_options(width: Any, height: Any, fps: Any, camera: Any) -> None:
@@ -157,19 +173,23 @@ def _half_height_needed(
     return np.maximum(off[:, 1], off[:, 0] / aspect)
 
 
-def _fixed_view(pts: np.ndarray, n_frames: int, *, aspect: float, scenario, fovy: float) -> Views:
-    """A still top-down view of the points ``pts (K, 2)`` [m], the target's formation circle
-    and the obstacles' repulsive regions."""
-    boxes = [pts]
-    r_t = scenario.target.deploy_distance + 1.0
-    boxes.append(np.asarray(scenario.target.position) + [[-r_t, -r_t], [r_t, r_t]])
-    r_o = scenario.field.d_lim_obstacle
-    for ob in scenario.obstacles:
-        boxes.append(np.asarray(ob.position) + [[-r_o, -r_o], [r_o, r_o]])
+def fixed_view(items, n_frames: int, *, aspect: float, fovy: float = 45.0) -> Views:
+    """A still top-down view of every ``(scenario, pts (K, 2) [m])`` in ``items``: the points
+    (robot samples), the target's deploy circle and the obstacles' repulsive regions, with
+    ``FIXED_MARGIN`` free at the top and bottom; one view for all of them (a grid's panels)."""
+    boxes = []
+    for scenario, pts in items:
+        boxes.append(np.asarray(pts, float).reshape(-1, 2))
+        r_t = scenario.target.deploy_distance + 0.5
+        boxes.append(np.asarray(scenario.target.position) + [[-r_t, -r_t], [r_t, r_t]])
+        r_o = scenario.field.d_lim_obstacle
+        for ob in scenario.obstacles:
+            boxes.append(np.asarray(ob.position) + [[-r_o, -r_o], [r_o, r_o]])
     boxes = np.concatenate(boxes)
     lo, hi = boxes.min(axis=0), boxes.max(axis=0)
     center = (lo + hi) / 2
-    half = max((hi - lo)[1] / 2, (hi - lo)[0] / 2 / aspect) * 1.05 + 1.0
+    half = max((hi - lo)[1] / 2, (hi - lo)[0] / 2 / aspect) * 1.03 + 0.5
+    half = half / (1.0 - 2.0 * FIXED_MARGIN)
     return Views(np.repeat(center[None], n_frames, axis=0), np.full(n_frames, half), -90.0, fovy)
 
 
@@ -185,15 +205,14 @@ def camera_views(
 ) -> Views:
     """Camera path for robot positions ``pos (F, N, 2)`` [m] at the frame times.
 
-    ``top``/``perspective`` follow the swarm's bounding box (smoothed, then widened where a
+    ``follow``/``perspective`` follow the swarm's bounding box (smoothed, then widened where a
     robot would leave the view); ``fixed`` frames ``all_pos`` (every sample, default ``pos``),
-    the target's formation circle and the obstacles' repulsive regions, for the whole run.
+    the target's deploy circle and the obstacles' repulsive regions, for the whole run (a grid
+    calls :func:`fixed_view` with every panel at once).
     """
     if camera == "fixed":
         src = pos if all_pos is None else all_pos
-        return _fixed_view(
-            src.reshape(-1, 2), len(pos), aspect=aspect, scenario=scenario, fovy=fovy
-        )
+        return fixed_view([(scenario, src)], len(pos), aspect=aspect, fovy=fovy)
 
     lo, hi = pos.min(axis=1), pos.max(axis=1)  # (F, 2)
     center = (lo + hi) / 2
@@ -213,9 +232,10 @@ def camera_views(
 
 def project_top(views: Views, k: int, xy: np.ndarray, width: int, height: int) -> np.ndarray:
     """Pixel coordinates ``(..., 2)`` (column, row) of floor points ``xy (..., 2)`` [m] in frame
-    ``k`` of a top-down view (``top`` or ``fixed``)."""
+    ``k`` of a top-down view (``fixed`` or ``follow``): the pinhole model of MuJoCo's free
+    camera looking straight down, pixel centres at half-integers."""
     if views.elevation != -90.0:
-        raise ValueError("project_top needs a top-down view (camera 'top' or 'fixed')")
+        raise ValueError("project_top needs a top-down view (camera 'fixed' or 'follow')")
     scale = height / (2.0 * views.half_height[k])  # [px/m]
     rel = np.asarray(xy, float) - views.center[k]
     return np.stack([width / 2 + rel[..., 0] * scale, height / 2 - rel[..., 1] * scale], -1)

@@ -23,6 +23,7 @@ from collections.abc import Callable
 
 from mjswarm.environ import environ
 
+OFF_FLAGS = ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_FOG", "mjRND_HAZE")
 RenderFn = Callable[..., None]  # render(runs, path, **options), picklable (module level)
 
 
@@ -53,14 +54,17 @@ def open_renderer(model, width: int, height: int):
         raise GLUnavailable(f"MUJOCO_GL={current_backend()}: {message}") from e
 
 
-def configure(model, width: int, height: int, *, fovy: float, antialias: bool) -> None:
+def configure(
+    model, width: int, height: int, *, fovy: float, antialias: bool, normalise: bool = True
+) -> None:
     """Prepare a replay ``model`` for off-screen frames of ``width x height`` [px]: buffer size,
     field of view [deg], multisampling and :func:`normalise_lighting`."""
     model.vis.global_.offwidth = max(width, 1)  # buffer sized from the request
     model.vis.global_.offheight = max(height, 1)
     model.vis.global_.fovy = fovy
     model.vis.quality.offsamples = 4 if antialias else 0
-    normalise_lighting(model)
+    if normalise:
+        normalise_lighting(model)
 
 
 def normalise_lighting(model) -> None:

@@ -24,132 +24,126 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mjswarm import palette
 from mjswarm.output.video import encode, gl
 from mjswarm.output.video.camera import (
-    camera_views,
     check_options,
     check_speed,
+    check_workers,
+    fixed_view,
     frame_times,
     grid_layout,
-    sample_positions,
 )
 from mjswarm.output.video.encode import ProgressFn, check_path
-from mjswarm.output.video.scene import Decorations, Overlay, Scene
+from mjswarm.output.video.panels import FixedPanel, FollowPanel
+from mjswarm.output.video.raster import BACKGROUND
+from mjswarm.output.video.strip import Strip, strip_height
+from mjswarm.output.video.workers import ParallelFrames, resolve_workers
 
 if TYPE_CHECKING:
     from mjswarm.studies.run import RunResult
 
-BACKGROUND = (24, 24, 28)  # RGB of the bands around comparison tiles
 DEFAULT_RUNS = "elkilany2020/pid,elkilany2020/smc,merheb2018/pid,merheb2018/smc"
 
 
-class _RunFrames:
-    """Renders the frames of one run at a fixed tile size."""
+class GridFrames:
+    """The frames of a video: the panels' tiles on a ``width x height`` canvas (bands
+    ``BACKGROUND``) and, if given, the plot strip under them. Picklable before its first
+    frame, for :mod:`~.workers`."""
 
-    def __init__(
-        self,
-        result: RunResult,
-        times: np.ndarray,
-        *,
-        width: int,
-        height: int,
-        fps: float,
-        camera: str,
-        label: str | None,
-        antialias: bool,
-        speed: float = 1.0,
-    ):
-        import mujoco
-
-        from mjswarm.analysis.phases import PHASE_NAMES, phase_at
-        from mjswarm.sim.model import build_model
-
-        s, tr = result.scenario, result.trajectory
-        self.scenario, self.height, self.label, self.speed = s, height, label, speed
-        own = times[times <= float(tr.t[-1]) + 1e-9]
-        if len(own) == 0:
-            own = times[:1]
-        self.n_frames = len(own)  # later frames hold the last one
-        self.times = own
-        self.pos = sample_positions(tr.t, tr.pos, own)  # (F, N, 2)
-        self.phase = [PHASE_NAMES[p] for p in phase_at(result.phases, own)]
-        self.views = camera_views(
-            self.pos,
-            fps=fps,
-            aspect=width / height,
-            camera=camera,
-            scenario=s,
-            all_pos=tr.pos[:: max(1, len(tr.t) // 2000)],
-        )
-        self.decorations = Decorations(s, tr.t, tr.pos, height=height)
-
-        model = build_model(s)
-        gl.configure(model, width, height, fovy=self.views.fovy, antialias=antialias)
-        self.model = model
-        self.data = mujoco.MjData(model)
-        self.renderer = gl.open_renderer(model, width, height)
-        self.cam = mujoco.MjvCamera()
-        self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        self.cam.azimuth = 90.0  # +x right, +y up (top) / away from the viewer (perspective)
-        self.option = mujoco.MjvOption()
-        self.overlay = Overlay(height)
-        self._last: np.ndarray | None = None
-        self._off_flags = [
-            mujoco.mjtRndFlag.mjRND_SHADOW,
-            mujoco.mjtRndFlag.mjRND_REFLECTION,
-            mujoco.mjtRndFlag.mjRND_SKYBOX,
-            mujoco.mjtRndFlag.mjRND_FOG,
-            mujoco.mjtRndFlag.mjRND_HAZE,
-        ]
-
-    def close(self) -> None:
-        if getattr(self, "renderer", None) is not None:
-            self.renderer.close()
-            self.renderer = None
+    def __init__(self, panels, tiles, times, *, width: int, height: int, strip: Strip | None):
+        self.panels, self.tiles, self.times, self.strip = panels, tiles, times, strip
+        self.width, self.height = width, height
+        self.grid_height = height - (strip.image.shape[0] if strip is not None else 0)
+        self._base: np.ndarray | None = None
+        self._canvas: np.ndarray | None = None
 
     def frame(self, k: int) -> np.ndarray:
-        """Frame ``k`` ``(height, width, 3)`` uint8; ``k`` past this run's end holds its last."""
-        if k >= self.n_frames:
-            if self._last is None:
-                self._last = self._render(self.n_frames - 1)
-            return self._last
-        img = self._render(k)
-        if k == self.n_frames - 1:
-            self._last = img
-        return img
+        """Frame ``k`` ``(height, width, 3)`` uint8 (a buffer that the next call reuses)."""
+        if len(self.panels) == 1 and self.strip is None:
+            return self.panels[0].frame(k)
+        if self._base is None:
+            self._base = np.empty((self.height, self.width, 3), np.uint8)
+            self._base[:] = BACKGROUND
+            if self.strip is not None:
+                self._base[self.grid_height :] = self.strip.image
+            self._canvas = np.empty_like(self._base)
+        canvas = self._canvas
+        np.copyto(canvas, self._base)
+        for p, (x, y, w, h) in zip(self.panels, self.tiles, strict=True):
+            p.draw(canvas[y : y + h, x : x + w], k)
+        if self.strip is not None:
+            self.strip.cursor(canvas[self.grid_height :], float(self.times[k]))
+        return canvas
 
-    def _render(self, k: int) -> np.ndarray:
-        import mujoco
+    def __getstate__(self):
+        return {**self.__dict__, "_base": None, "_canvas": None}
 
-        from mjswarm.sim.simulation import installed_callbacks
+    def close(self) -> None:
+        for p in self.panels:
+            p.close()
 
-        self.data.qpos[:] = self.pos[k].ravel()
-        self.data.qvel[:] = 0.0
-        with installed_callbacks(None, None):  # a replay runs no controller
-            mujoco.mj_forward(self.model, self.data)
-        v = self.views
-        self.cam.lookat[:] = [v.center[k, 0], v.center[k, 1], 0.0]
-        self.cam.distance = v.distance(k)
-        self.cam.elevation = v.elevation
-        r = self.renderer
-        r.update_scene(self.data, self.cam, self.option)
-        for flag in self._off_flags:
-            r.scene.flags[flag] = False
-        mpp = v.meters_per_pixel(k, self.height)
-        self.decorations.draw(Scene(r.scene), self.times[k], self.pos[k], mpp)
-        img = r.render()
-        s, t = self.scenario, self.times[k]
-        pace = f"   x{self.speed:g}" if self.speed != 1.0 else ""
-        lines = [
-            f"t = {t:6.2f} s   {self.phase[k]}{pace}",
-            f"field {s.field.kind}   controller {s.controller.kind}",
-        ]
-        if self.label:
-            self.overlay.draw(img, [self.label], corner="tl", big=True)
-            self.overlay.draw(img, lines, corner="bl", big=False)
-        else:
-            self.overlay.draw(img, lines, corner="tl", big=False)
-        return np.ascontiguousarray(img)
+
+def make_frames(
+    runs: Sequence[tuple[str | None, RunResult]],
+    *,
+    width: int,
+    height: int,
+    fps: float,
+    camera: str,
+    antialias: bool,
+    speed: float = 1.0,
+    strip: bool = False,
+) -> GridFrames:
+    """The frame maker of ``runs`` (1 = a single video, 2-4 = a comparison grid); the fixed
+    view's backgrounds are rendered here (this process's OpenGL backend), the tracking views'
+    renderers are opened where their first frame is drawn.
+
+    Raises:
+        GLUnavailable: The backend cannot make a context.
+    """
+    grid_height = height - (strip_height(height) if strip else 0)
+    tiles = grid_layout(len(runs), width, grid_height)
+    duration = max(float(r.trajectory.t[-1]) for _, r in runs)
+    times = frame_times(duration, fps, speed)
+    labelled = len(runs) > 1 and strip
+    panels: list = []
+    if camera == "fixed":
+        _, _, w, h = tiles[0]
+        items = [(r.scenario, r.trajectory.pos[:: max(1, len(r.trajectory.t) // 2000)])
+                 for _, r in runs]  # fmt: skip
+        views = fixed_view(items, len(times), aspect=w / h)
+        for k, ((label, result), (_, _, w, h)) in enumerate(zip(runs, tiles, strict=True)):
+            swatch = palette.robot_rgb(k) if labelled else None
+            panels.append(FixedPanel(result, times, views, width=w, height=h, label=label,
+                                     speed=speed, swatch=swatch))  # fmt: skip
+    else:
+        for (label, result), (_, _, w, h) in zip(runs, tiles, strict=True):
+            panels.append(FollowPanel(
+                result, times, width=w, height=h, fps=fps / speed, camera=camera,
+                label=label, antialias=antialias, speed=speed,
+            ))  # fmt: skip
+    bar = Strip(runs, width, height - grid_height, duration) if strip else None
+    return GridFrames(panels, tiles, times, width=width, height=height, strip=bar)
+
+
+def encode_frames(
+    maker: GridFrames,
+    path: str,
+    *,
+    fps: float,
+    progress: ProgressFn | None,
+    workers: int | None = None,
+) -> None:
+    """Encode every frame of ``maker`` into ``path``, drawn by ``workers`` processes (``None``:
+    one per CPU; 1: in this process; see :mod:`~.workers`)."""
+    n = len(maker.times)
+    w = resolve_workers(workers, n)
+    if w == 1:
+        encode.encode_video(path, n, maker.frame, fps=fps, progress=progress)
+        return
+    with ParallelFrames(maker, n, w) as frames:
+        encode.encode_video(path, n, frames, fps=fps, progress=progress)
 
 
 def render_runs(
@@ -163,58 +157,30 @@ def render_runs(
     progress: ProgressFn | None,
     antialias: bool,
     speed: float = 1.0,
+    strip: bool = False,
+    workers: int | None = 1,
 ) -> None:
-    """Render ``runs`` (1 = a single video, 2-4 = a comparison grid) into ``path`` with this
-    process's OpenGL backend (options checked by the caller).
+    """Render ``runs`` (1 = a single video, 2-4 = a comparison grid) into ``path`` (options
+    checked by the caller).
 
     Raises:
         GLUnavailable: The backend cannot make a context.
         RuntimeError: Encoding failed.
     """
-    tiles = grid_layout(len(runs), width, height)
-    duration = max(float(r.trajectory.t[-1]) for _, r in runs)
-    times = frame_times(duration, fps, speed)
-    makers: list[_RunFrames] = []
+    maker = make_frames(runs, width=width, height=height, fps=fps, camera=camera,
+                        antialias=antialias, speed=speed, strip=strip)  # fmt: skip
     try:
-        for (label, result), (_, _, w, h) in zip(runs, tiles, strict=True):
-            makers.append(
-                _RunFrames(
-                    result,
-                    times,
-                    width=w,
-                    height=h,
-                    fps=fps / speed,  # frames per simulated second (the camera's smoothing)
-                    camera=camera,
-                    label=label,
-                    antialias=antialias,
-                    speed=speed,
-                )
-            )
-        if len(runs) == 1:
-
-            def make_frame(k: int) -> np.ndarray:
-                return makers[0].frame(k)
-
-        else:
-            canvas = np.empty((height, width, 3), np.uint8)
-            canvas[:] = BACKGROUND
-
-            def make_frame(k: int) -> np.ndarray:
-                for m, (x, y, w, h) in zip(makers, tiles, strict=True):
-                    canvas[y : y + h, x : x + w] = m.frame(k)
-                return canvas
-
-        encode.encode_video(path, len(times), make_frame, fps=fps, progress=progress)
+        encode_frames(maker, path, fps=fps, progress=progress, workers=workers)
     finally:
-        for m in makers:
-            m.close()
+        maker.close()
 
 
-def _options(width, height, fps, camera, progress, antialias, speed) -> dict:
+def _options(width, height, fps, camera, progress, antialias, speed, strip, workers) -> dict:
     """The checked keyword arguments of :func:`render_runs` (a ValueError names a bad one)."""
     check_options(width, height, fps, camera)
     return dict(width=width, height=height, fps=fps, camera=camera, progress=progress,
-                antialias=bool(antialias), speed=check_speed(speed))  # fmt: skip
+                antialias=bool(antialias), speed=check_speed(speed), strip=bool(strip),
+                workers=check_workers(workers))  # fmt: skip
 
 
 def render_video(
@@ -224,11 +190,13 @@ def render_video(
     width: int = 1280,
     height: int = 720,
     fps: float = 30,
-    camera: str = "top",
+    camera: str = "fixed",
     progress: ProgressFn | None = None,
     label: str | None = None,
     antialias: bool = False,
     speed: float = 1.0,
+    strip: bool = False,
+    workers: int | None = None,
 ) -> str:
     """Render one run into an mp4 (H.264).
 
@@ -238,12 +206,15 @@ def render_video(
         width: Frame width [px], a multiple of 16, at most ``MAX_WIDTH``.
         height: Frame height [px], a multiple of 16, at most ``MAX_HEIGHT``.
         fps: Frames per video second; frame ``k`` shows ``t = k speed / fps``.
-        camera: ``"top"`` (following, default), ``"perspective"`` (following) or ``"fixed"``.
+        camera: ``"fixed"`` (the whole scenario, still; default), ``"follow"`` (tracks the
+            swarm) or ``"perspective"`` (tracks it from 55 degrees above the floor).
         progress: Optional ``progress(fraction, note)``; the note gives frames done and
             frames per second (``mjswarm.output.progress.Progress`` adds elapsed time and ETA).
         label: Optional title drawn at the top-left.
-        antialias: Multisample anti-aliasing (2-3x slower on llvmpipe).
+        antialias: Multisample anti-aliasing of the tracking views (2-3x slower on llvmpipe).
         speed: Simulated seconds per video second (4: an 80 s run plays in 20 s).
+        strip: The robot-target distance plot under the video, with a time cursor.
+        workers: Processes drawing frames (``None``: one per CPU; 1: this process only).
 
     Returns:
         ``path`` as a string.
@@ -254,7 +225,7 @@ def render_video(
             OpenGL backend works.
     """
     path = check_path(path)
-    options = _options(width, height, fps, camera, progress, antialias, speed)
+    options = _options(width, height, fps, camera, progress, antialias, speed, strip, workers)
     gl.render_with_fallback(render_runs, [(label, result)], path, options)
     return path
 
@@ -266,16 +237,20 @@ def render_comparison(
     width: int = 1280,
     height: int = 720,
     fps: float = 30,
-    camera: str = "top",
+    camera: str = "fixed",
     progress: ProgressFn | None = None,
     antialias: bool = False,
     speed: float = 1.0,
+    strip: bool = True,
+    workers: int | None = None,
 ) -> str:
-    """Render 2 to 4 labelled runs side by side (1 x 2) or in a 2 x 2 grid into one mp4.
+    """Render 2 to 4 labelled runs side by side (1 x 2) or in a 2 x 2 grid into one mp4, with
+    the plot strip under them unless ``strip=False``.
 
-    The runs are synchronised by simulation time; a shorter run holds its last frame. Tile
-    sizes: see :func:`~mjswarm.output.video.camera.grid_layout`. Other arguments as in
-    :func:`render_video`.
+    The runs are synchronised by simulation time; a shorter run holds its last frame. With the
+    fixed camera all panels share one framing and scale. Tile sizes: see
+    :func:`~mjswarm.output.video.camera.grid_layout` (of the frame less the strip). Other
+    arguments as in :func:`render_video`.
 
     Raises:
         ValueError: Fewer than 2 or more than 4 runs, a label that is not a string, or a bad
@@ -289,16 +264,16 @@ def render_comparison(
     for k, item in enumerate(runs):
         if not (isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str)):
             raise ValueError(f"runs[{k}] must be a (label, RunResult) pair, got {item!r:.80}")
-    options = _options(width, height, fps, camera, progress, antialias, speed)
-    grid_layout(len(runs), width, height)  # tile size check before any work
+    options = _options(width, height, fps, camera, progress, antialias, speed, strip, workers)
+    grid_layout(len(runs), width, height - (strip_height(height) if strip else 0))
     gl.render_with_fallback(render_runs, runs, path, options)
     return path
 
 
-def bench_fps(width: int, height: int, n_frames: int = 90, *, camera: str = "top") -> float:
+def bench_fps(width: int, height: int, n_frames: int = 90, *, camera: str = "fixed") -> float:
     """Frames per second of the whole video pipeline (replay, render, overlay, H.264 encode and
-    the decode check) for the paper scenario at ``width x height``, 30 fps; the short run that
-    provides the trajectory is not timed."""
+    the decode check) for the paper scenario at ``width x height``, 30 fps, in one process;
+    the short run that provides the trajectory is not timed."""
     from mjswarm.scenarios import load_scenario, with_changes
     from mjswarm.studies.run import run_scenario
 
@@ -307,10 +282,35 @@ def bench_fps(width: int, height: int, n_frames: int = 90, *, camera: str = "top
     n = len(frame_times(float(result.trajectory.t[-1]), 30))
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        render_video(
-            result, os.path.join(tmp, "bench.mp4"), width=width, height=height, camera=camera
-        )
+        render_video(result, os.path.join(tmp, "bench.mp4"), width=width, height=height,
+                     camera=camera, workers=1)  # fmt: skip
         return n / (time.perf_counter() - start)
+
+
+def bench_frames(
+    runs: Sequence[tuple[str | None, RunResult]],
+    *,
+    workers: int,
+    width: int = 1280,
+    height: int = 720,
+    fps: float = 30,
+    speed: float = 4.0,
+    strip: bool = True,
+    camera: str = "fixed",
+) -> float:
+    """Frames per second of drawing and encoding ``runs`` into an mp4 with ``workers``
+    processes (their start included); building the frame maker (the backgrounds, the strip)
+    is not timed."""
+    maker = make_frames(runs, width=width, height=height, fps=fps, camera=camera,
+                        antialias=False, speed=speed, strip=strip)  # fmt: skip
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            start = time.perf_counter()
+            encode_frames(maker, os.path.join(tmp, "bench.mp4"), fps=fps, progress=None,
+                          workers=workers)  # fmt: skip
+            return len(maker.times) / (time.perf_counter() - start)
+    finally:
+        maker.close()
 
 
 def parse_runs(spec: str) -> list[tuple[str, str]]:

@@ -167,22 +167,52 @@ class Overlay:
         self.font = _load_font(self.size)
         self.big = _load_font(round(self.size * 1.25))
         self.pad = max(3, self.size // 3)
+        self._sizes: dict = {}
 
-    def draw(self, frame: np.ndarray, lines: Sequence[str], *, corner: str, big: bool) -> None:
-        """Draw ``lines`` in a dark box at the top-left (``corner="tl"``) or bottom-left."""
+    def _measure(self, lines: tuple[str, ...], big: bool) -> tuple[int, int]:
+        """Widest line and line height [px] of ``lines``, cached (text layout is costly)."""
+        key = (lines, big)
+        if key not in self._sizes:
+            from PIL import Image, ImageDraw
+
+            probe = ImageDraw.Draw(Image.new("L", (1, 1)))
+            font = self.big if big else self.font
+            boxes = [probe.textbbox((0, 0), line, font=font) for line in lines]
+            self._sizes[key] = (max(b[2] for b in boxes), max(b[3] for b in boxes))
+        return self._sizes[key]
+
+    def draw(
+        self,
+        frame: np.ndarray,
+        lines: Sequence[str],
+        *,
+        corner: str,
+        big: bool,
+        swatch=None,
+        template: str | None = None,
+    ) -> tuple[int, int, int, int]:
+        """Draw ``lines`` in a dark box at the top-left (``corner="tl"``) or bottom-left, after
+        a square of colour ``swatch`` (RGB) if given; a ``template`` line sets the box's width
+        (for text that changes every frame). Returns the box ``(x, y, w, h)`` [px]."""
         from PIL import Image, ImageDraw
 
         font = self.big if big else self.font
-        probe = ImageDraw.Draw(Image.new("L", (1, 1)))
-        boxes = [probe.textbbox((0, 0), line, font=font) for line in lines]
-        line_h = max(b[3] for b in boxes) + self.pad // 2
-        box_w = min(frame.shape[1], max(b[2] for b in boxes) + 2 * self.pad)
+        text_w, text_h = self._measure(tuple(lines) if template is None else (template,), big)
+        line_h = text_h + self.pad // 2
+        indent = 0 if swatch is None else line_h
+        box_w = min(frame.shape[1], text_w + 2 * self.pad + indent)
         box_h = min(frame.shape[0], line_h * len(lines) + 2 * self.pad)
         y0 = 0 if corner == "tl" else frame.shape[0] - box_h
         region = frame[y0 : y0 + box_h, :box_w]
         region[:] = (region.astype(np.uint16) * 2 // 5 + 10).astype(np.uint8)  # darken
         img = Image.fromarray(np.ascontiguousarray(region))
         d = ImageDraw.Draw(img)
+        if swatch is not None:
+            side = line_h - self.pad // 2
+            d.rectangle([self.pad, self.pad, self.pad + side - 2, self.pad + side - 2],
+                        fill=tuple(int(c) for c in swatch[:3]))  # fmt: skip
         for i, line in enumerate(lines):
-            d.text((self.pad, self.pad + i * line_h), line, font=font, fill=(255, 255, 255))
+            xy = (self.pad + indent, self.pad + i * line_h)
+            d.text(xy, line, font=font, fill=(255, 255, 255))
         region[:] = np.asarray(img)
+        return (0, y0, box_w, box_h)

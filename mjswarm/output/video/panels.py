@@ -1,0 +1,381 @@
+"""One run's tile of a video, frame by frame: :class:`FixedPanel` (the still top-down view, the
+default) and :class:`FollowPanel` (the tracking views ``follow`` / ``perspective``).
+
+The fixed view never moves, so MuJoCo renders the scene once per panel, without the robots
+(the floor, the obstacle posts and their repulsive regions, the target pad), and everything
+else is drawn on that background in pixels (NumPy, :mod:`~.raster`; Pillow for outlines and
+text), with colours from :mod:`mjswarm.palette`:
+
+* each obstacle's repulsive region (radius ``field.d_lim_obstacle``) outlined, the target's
+  deploy circle (``target.deploy_distance``), and for 3 robots the desired formation, the
+  triangle of side ``formation.desired_distance`` inscribed in the deploy circle
+  (:func:`~.scene.formation_polylines`);
+* full paths from the start, drawn once into a persistent canvas as the frames advance
+  (``PATH_SUBSTEPS`` trajectory samples per frame, blended ``PATH_ALPHA`` over the
+  background), so a frame costs the same at the end of a run as at its start;
+* obstacle and target markers on top of the paths, and the robots as discs ``ROBOT_PX``
+  pixels in radius (at least; a robot larger on screen keeps its size) with a dark rim, all
+  robots in one batch;
+* the label (top left) and time, phase and playback speed (bottom left).
+
+A frame depends only on its index: the canvas is drawn segment by segment in one order
+whichever frames a process renders, so worker processes give the frames of one process.
+The follow views render every frame with MuJoCo (:class:`_RunFrames`), opened lazily
+in the process that draws them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from mjswarm import palette
+from mjswarm.output.video import gl, raster
+from mjswarm.output.video.camera import Views, camera_views, project_top, sample_positions
+from mjswarm.output.video.scene import Decorations, Overlay, Scene, formation_polylines
+
+if TYPE_CHECKING:
+    from mjswarm.studies.run import RunResult
+
+PATH_SUBSTEPS = 4  # trajectory samples per frame along the drawn paths
+PATH_ALPHA = 0.8  # opacity of a path over the floor
+OUTLINE_ALPHA = 0.9  # opacity of the outlines (regions, deploy circle, formation)
+
+
+def marker_px(height: int) -> float:
+    """Radius [px] of a robot's disc in a tile ``height`` pixels tall (4.5 px at 288)."""
+    return max(3.0, height / 64)
+
+
+def status_line(t: float, phase: str, speed: float) -> str:
+    """Simulation time [s], phase name and playback speed (sim seconds per video second)."""
+    return f"t = {t:5.1f} s   {phase}   x{speed:g} speed"
+
+
+def kinds_line(scenario) -> str:
+    return f"field {scenario.field.kind}   controller {scenario.controller.kind}"
+
+
+def overlay_lines(scenario, t: float, phase: str, speed: float) -> list[str]:
+    """The text box of a tracking view: :func:`status_line` and :func:`kinds_line`."""
+    return [status_line(t, phase, speed), kinds_line(scenario)]
+
+
+def render_background(scenario, views: Views, width: int, height: int) -> np.ndarray:
+    """The fixed view's ``(height, width, 3)`` frame of the scenario without its robots, rendered
+    once by MuJoCo (the robots are hidden: their discs are drawn per frame)."""
+    import mujoco
+
+    from mjswarm.scenarios.config import Robots
+    from mjswarm.sim.model import build_model
+
+    # one robot is enough for a model (hidden below); the background of 1000 costs that of 1
+    bare = dataclasses.replace(scenario, robots=Robots(initial=scenario.robots.initial[:1]))
+    model = build_model(bare)
+    for g in range(model.ngeom):
+        if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, model.geom_bodyid[g]).startswith(
+            "robot"
+        ):
+            model.geom_rgba[g, 3] = 0.0
+    gl.configure(model, width, height, fovy=views.fovy, antialias=False, normalise=False)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    renderer = gl.open_renderer(model, width, height)
+    try:
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.azimuth, cam.elevation = 90.0, views.elevation
+        cam.lookat[:] = [views.center[0, 0], views.center[0, 1], 0.0]
+        cam.distance = views.distance(0)
+        renderer.update_scene(data, cam, mujoco.MjvOption())
+        for flag in gl.OFF_FLAGS:
+            renderer.scene.flags[getattr(mujoco.mjtRndFlag, flag)] = False
+        return np.ascontiguousarray(renderer.render())
+    finally:
+        renderer.close()
+
+
+def _blend(base: np.ndarray, rgb, alpha: float) -> np.ndarray:
+    return (base.astype(np.float32) * (1.0 - alpha) + np.asarray(rgb, np.float32) * alpha + 0.5
+            ).astype(np.uint8)  # fmt: skip
+
+
+class FixedPanel:
+    """Frames of one run in the fixed top-down view (see the module docstring).
+
+    Args:
+        result: The run.
+        times: Frame times ``(F,)`` [s] of the whole video (a shorter run holds its last).
+        views: The shared fixed view (:func:`~.camera.fixed_view`).
+        width, height: Tile size [px].
+        label: Title at the top left, or None.
+        speed: Playback speed, for the overlay.
+        swatch: RGB of the label's colour square (its curve in the plot strip), or None.
+        background: The scene without robots, if already rendered (else rendered here).
+    """
+
+    def __init__(self, result, times, views: Views, *, width: int, height: int,
+                 label: str | None, speed: float, swatch=None, background=None):  # fmt: skip
+        from mjswarm.analysis.phases import PHASE_NAMES, phase_at
+
+        s, tr = result.scenario, result.trajectory
+        self.scenario, self.width, self.height = s, width, height
+        self.label, self.speed, self.swatch = label, speed, swatch
+        own = times[times <= float(tr.t[-1]) + 1e-9]
+        self.times = own if len(own) else times[:1]
+        self.n_frames = len(self.times)  # later frames hold the last one
+        self.phase = [PHASE_NAMES[p] for p in phase_at(result.phases, self.times)]
+
+        def px(t):
+            return project_top(views, 0, sample_positions(tr.t, tr.pos, t), width, height)
+
+        self.robot_px = px(self.times).astype(np.float32)  # (F, N, 2)
+        sub = np.linspace(0.0, 1.0, PATH_SUBSTEPS + 1)[:-1]
+        dense = (self.times[:-1, None] + np.diff(self.times)[:, None] * sub).ravel()
+        self.path_px = px(np.append(dense, self.times[-1])).astype(np.float32)  # (S, N, 2)
+
+        scale = height / (2.0 * views.half_height[0])  # [px/m]
+        self.radius = max(marker_px(height), s.plant.radius * scale)
+        self.disc_offsets = raster.disc_offsets(self.radius)
+        self.rim_offsets = raster.disc_offsets(self.radius + 1.2)
+        rgb = palette.robot_rgbs(s.n_robots)
+        self.fill = rgb
+        self.path_rgb = rgb
+        path_width = max(2.0, round(height / 160))
+        self.path_offsets = raster.disc_offsets(path_width / 2)
+
+        bg = render_background(s, views, width, height) if background is None else background
+        self.background = self._decorate(bg.copy(), views, scale, tr.pos[-1])
+        self.protect = np.zeros((height, width), bool)  # marker pixels paths do not cover
+        self.markers = self._static_markers(views, scale)
+        for pts, _, offsets in self.markers:
+            rows, cols, _ = raster.pixel_index(pts, offsets, self.protect.shape)
+            self.protect[rows, cols] = True
+        overlay = Overlay(height)
+        head = ([self.label] if self.label else []) + [kinds_line(s)]
+        x, y, w, h = overlay.draw(self.background, head, corner="tl", big=bool(self.label),
+                                  swatch=self.swatch)  # fmt: skip
+        self.protect[y : y + h, x : x + w] = True
+        self.canvas = self.background.copy()
+        longest = max(PHASE_NAMES, key=len)
+        self.template = status_line(888.8, longest, speed)
+        self.drawn = -1  # last frame whose paths are in the canvas
+        self._overlay: Overlay | None = overlay
+
+    def _decorate(self, img, views, scale, final_pos) -> np.ndarray:
+        """Outlines drawn with Pillow: repulsive regions, deploy circle, formation."""
+        from PIL import Image, ImageDraw
+
+        s, w, h = self.scenario, self.width, self.height
+        layer = Image.new("RGBA", (w, h), (0, 0, 0, 0))
+        d = ImageDraw.Draw(layer)
+        line = max(2, round(h / 180))
+
+        def circle(center, radius_m, rgb, alpha):
+            (cx, cy), r = project_top(views, 0, np.asarray(center, float), w, h), radius_m * scale
+            d.ellipse([cx - r, cy - r, cx + r, cy + r], outline=(*rgb[:3], round(255 * alpha)),
+                      width=line)  # fmt: skip
+
+        for ob in s.obstacles:
+            circle(ob.position, s.field.d_lim_obstacle, palette.OBSTACLE, OUTLINE_ALPHA)
+        _, *shape = formation_polylines(s, final_pos)
+        circle(s.target.position, s.target.deploy_distance, palette.TARGET, OUTLINE_ALPHA)
+        for poly in shape:
+            pts = project_top(views, 0, poly, w, h)
+            d.line([tuple(p) for p in pts], fill=(*palette.FORMATION, round(255 * OUTLINE_ALPHA)),
+                   width=line)  # fmt: skip
+        out = Image.alpha_composite(Image.fromarray(img).convert("RGBA"), layer)
+        return np.array(out.convert("RGB"))
+
+    def _static_markers(self, views, scale):
+        """``(points (M, 2) [px], rgb, offsets)`` of the obstacle posts and the target."""
+        s, w, h = self.scenario, self.width, self.height
+        r = marker_px(h)
+        out = []
+        for ob in s.obstacles:
+            pt = project_top(views, 0, np.asarray([ob.position], float), w, h)
+            out.append((pt, np.array(palette.OBSTACLE, np.uint8),
+                        raster.disc_offsets(max(r, ob.radius * scale))))  # fmt: skip
+        pt = project_top(views, 0, np.asarray([s.target.position], float), w, h)
+        out.append((pt, np.array(palette.TARGET, np.uint8), raster.disc_offsets(r + 1)))
+        return out
+
+    def _draw_paths_to(self, k: int) -> None:
+        """Draw the paths up to frame ``k`` into the canvas, one frame's ``PATH_SUBSTEPS``
+        samples at a time (the same batches whichever frames a process draws)."""
+        if self.canvas is None:
+            self.canvas = self.background.copy()
+        bg, canvas, free = self.background, self.canvas, ~self.protect
+        while self.drawn < k:
+            f = self.drawn + 1
+            if f == 0:
+                pts = self.path_px[:1]  # (1, N, 2): the starts
+            else:
+                seg = self.path_px[(f - 1) * PATH_SUBSTEPS : f * PATH_SUBSTEPS + 1]
+                pts = raster.segment_points(seg[:-1], seg[1:])  # (S, substeps, N, 2)
+                pts = pts.reshape(-1, *pts.shape[2:])
+            n_pts = pts.shape[0]
+            flat = pts.transpose(1, 0, 2).reshape(-1, 2)  # robot by robot
+            rows, cols, which = raster.pixel_index(flat, self.path_offsets, canvas.shape)
+            keep = free[rows, cols]
+            rows, cols, robot = rows[keep], cols[keep], which[keep] // n_pts
+            rgb = self.path_rgb[robot].astype(np.float32)
+            base = bg[rows, cols].astype(np.float32)
+            canvas[rows, cols] = (base * (1 - PATH_ALPHA) + rgb * PATH_ALPHA + 0.5).astype(np.uint8)
+            self.drawn = f
+
+    def draw(self, out: np.ndarray, k: int) -> None:
+        """Draw frame ``k`` into ``out`` ``(height, width, 3)``; past the run's end its last."""
+        k = min(k, self.n_frames - 1)
+        self._draw_paths_to(k)
+        np.copyto(out, self.canvas)
+        for pts, rgb, offsets in self.markers:
+            raster.stamp(out, pts, rgb, offsets)
+        pts = self.robot_px[k]
+        raster.stamp(out, pts, np.array(raster.BACKGROUND, np.uint8), self.rim_offsets)
+        raster.stamp(out, pts, self.fill, self.disc_offsets)
+        if self._overlay is None:
+            self._overlay = Overlay(self.height)
+        line = status_line(float(self.times[k]), self.phase[k], self.speed)
+        self._overlay.draw(out, [line], corner="bl", big=False, template=self.template)
+
+    def frame(self, k: int) -> np.ndarray:
+        """Frame ``k`` ``(height, width, 3)`` uint8; ``k`` past this run's end holds its last."""
+        out = np.empty_like(self.background)
+        self.draw(out, k)
+        return out
+
+    def __getstate__(self):
+        # a copy starts from the bare background (the paths are drawn again where it draws);
+        # fonts are loaded again there too
+        return {**self.__dict__, "canvas": None, "drawn": -1, "_overlay": None}
+
+    def close(self) -> None:
+        pass
+
+
+class FollowPanel:
+    """Frames of one run in a tracking view, rendered by MuJoCo frame by frame; the renderer
+    is opened in the process that draws the first frame (so it can be sent to a worker)."""
+
+    def __init__(self, result, times, **options):
+        self.result, self.times, self.options = result, times, options
+        self.n_frames = max(1, int(np.sum(times <= float(result.trajectory.t[-1]) + 1e-9)))
+        self._frames = None
+
+    def draw(self, out: np.ndarray, k: int) -> None:
+        out[:] = self.frame(k)
+
+    def frame(self, k: int) -> np.ndarray:
+        if self._frames is None:
+            self._frames = _RunFrames(self.result, self.times, **self.options)
+        return self._frames.frame(k)
+
+    def __getstate__(self):
+        return {**self.__dict__, "_frames": None}
+
+    def close(self) -> None:
+        if self._frames is not None:
+            self._frames.close()
+            self._frames = None
+
+
+class _RunFrames:
+    """Renders the frames of one run in a tracking view, at a fixed tile size (MuJoCo draws
+    the robots, fading trails and outlines: :class:`~.scene.Decorations`)."""
+
+    def __init__(
+        self,
+        result: RunResult,
+        times: np.ndarray,
+        *,
+        width: int,
+        height: int,
+        fps: float,
+        camera: str,
+        label: str | None,
+        antialias: bool,
+        speed: float = 1.0,
+    ):
+        import mujoco
+
+        from mjswarm.analysis.phases import PHASE_NAMES, phase_at
+        from mjswarm.sim.model import build_model
+
+        s, tr = result.scenario, result.trajectory
+        self.scenario, self.height, self.label, self.speed = s, height, label, speed
+        own = times[times <= float(tr.t[-1]) + 1e-9]
+        if len(own) == 0:
+            own = times[:1]
+        self.n_frames = len(own)  # later frames hold the last one
+        self.times = own
+        self.pos = sample_positions(tr.t, tr.pos, own)  # (F, N, 2)
+        self.phase = [PHASE_NAMES[p] for p in phase_at(result.phases, own)]
+        self.views = camera_views(
+            self.pos,
+            fps=fps,
+            aspect=width / height,
+            camera=camera,
+            scenario=s,
+            all_pos=tr.pos[:: max(1, len(tr.t) // 2000)],
+        )
+        self.decorations = Decorations(s, tr.t, tr.pos, height=height)
+
+        model = build_model(s)
+        gl.configure(model, width, height, fovy=self.views.fovy, antialias=antialias)
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.renderer = gl.open_renderer(model, width, height)
+        self.cam = mujoco.MjvCamera()
+        self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.cam.azimuth = 90.0  # +x right, +y up (top) / away from the viewer (perspective)
+        self.option = mujoco.MjvOption()
+        self.overlay = Overlay(height)
+        self._last: np.ndarray | None = None
+        self._off_flags = [getattr(mujoco.mjtRndFlag, f) for f in gl.OFF_FLAGS]
+
+    def close(self) -> None:
+        if getattr(self, "renderer", None) is not None:
+            self.renderer.close()
+            self.renderer = None
+
+    def frame(self, k: int) -> np.ndarray:
+        """Frame ``k`` ``(height, width, 3)`` uint8; ``k`` past this run's end holds its last."""
+        if k >= self.n_frames:
+            if self._last is None:
+                self._last = self._render(self.n_frames - 1)
+            return self._last
+        img = self._render(k)
+        if k == self.n_frames - 1:
+            self._last = img
+        return img
+
+    def _render(self, k: int) -> np.ndarray:
+        import mujoco
+
+        from mjswarm.sim.simulation import installed_callbacks
+
+        self.data.qpos[:] = self.pos[k].ravel()
+        self.data.qvel[:] = 0.0
+        with installed_callbacks(None, None):  # a replay runs no controller
+            mujoco.mj_forward(self.model, self.data)
+        v = self.views
+        self.cam.lookat[:] = [v.center[k, 0], v.center[k, 1], 0.0]
+        self.cam.distance = v.distance(k)
+        self.cam.elevation = v.elevation
+        r = self.renderer
+        r.update_scene(self.data, self.cam, self.option)
+        for flag in self._off_flags:
+            r.scene.flags[flag] = False
+        mpp = v.meters_per_pixel(k, self.height)
+        self.decorations.draw(Scene(r.scene), self.times[k], self.pos[k], mpp)
+        img = r.render()
+        lines = overlay_lines(self.scenario, float(self.times[k]), self.phase[k], self.speed)
+        if self.label:
+            self.overlay.draw(img, [self.label], corner="tl", big=True)
+            self.overlay.draw(img, lines, corner="bl", big=False)
+        else:
+            self.overlay.draw(img, lines, corner="tl", big=False)
+        return np.ascontiguousarray(img)

@@ -1,0 +1,53 @@
+"""Batched pixel drawing with NumPy on ``(H, W, 3)`` uint8 frames: discs stamped at many points
+in one fancy-indexed assignment (robot markers, path dots), never one call per robot.
+
+A disc of radius ``r`` [px] is the set of pixel offsets ``(dy, dx)`` with ``dx^2 + dy^2 <= r^2``
+(:func:`disc_offsets`); :func:`stamp` writes colours at every point + offset that falls inside
+the frame, in the order of the points (a later point wins where discs overlap). Points are
+pixel coordinates ``(column, row)`` as :func:`~mjswarm.output.video.camera.project_top` gives
+them; the pixel that contains a point is ``floor`` of it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+BACKGROUND = (24, 24, 28)  # RGB of the bands around tiles, the plot strip, marker outlines
+
+
+def disc_offsets(radius: float) -> np.ndarray:
+    """Pixel offsets ``(K, 2)`` (row, column) of a filled disc of ``radius`` [px]."""
+    r = max(float(radius), 0.5)
+    n = int(np.ceil(r))
+    dy, dx = np.mgrid[-n : n + 1, -n : n + 1]
+    inside = dx * dx + dy * dy <= r * r + 1e-9
+    return np.stack([dy[inside], dx[inside]], -1)
+
+
+def pixel_index(points: np.ndarray, offsets: np.ndarray, shape) -> tuple[np.ndarray, ...]:
+    """Rows, columns and the point number of every ``points (M, 2)`` + ``offsets (K, 2)`` pixel
+    inside a frame of ``shape (H, W, ...)``, ordered point by point."""
+    base = np.floor(np.asarray(points, float)).astype(np.int64)  # (M, 2) column, row
+    rows = base[:, None, 1] + offsets[None, :, 0]
+    cols = base[:, None, 0] + offsets[None, :, 1]
+    which = np.broadcast_to(np.arange(len(base))[:, None], rows.shape)
+    ok = (rows >= 0) & (rows < shape[0]) & (cols >= 0) & (cols < shape[1])
+    return rows[ok], cols[ok], which[ok]
+
+
+def stamp(img: np.ndarray, points: np.ndarray, colors: np.ndarray, offsets: np.ndarray) -> None:
+    """Write ``colors (M, 3)`` (or one ``(3,)``) as discs ``offsets`` at ``points (M, 2)``."""
+    if len(points) == 0:
+        return
+    rows, cols, which = pixel_index(points, offsets, img.shape)
+    colors = np.asarray(colors, np.uint8)
+    img[rows, cols] = colors[which] if colors.ndim == 2 else colors
+
+
+def segment_points(a: np.ndarray, b: np.ndarray, spacing: float = 1.0) -> np.ndarray:
+    """Points ``(S + 1, ...)`` [px] along the segments ``a (..., 2)`` -> ``b (..., 2)``, at most
+    ``spacing`` pixels apart (``S`` from the longest segment, capped at 512)."""
+    length = float(np.max(np.linalg.norm(b - a, axis=-1), initial=0.0))
+    n = int(min(512, max(1, np.ceil(length / spacing))))
+    w = np.linspace(0.0, 1.0, n + 1).reshape(-1, *([1] * a.ndim))
+    return a[None] * (1.0 - w) + b[None] * w
