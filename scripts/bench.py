@@ -118,7 +118,7 @@ def bench_rerun(quick: bool) -> None:
 
 def _swarm_copy(result, n: int):
     """A RunResult of ``n`` robots for the renderer, without simulating: robot ``i`` follows
-    the paper path of robot ``i % 3`` offset by a fixed random vector (up to 4 m)."""
+    the paper path of robot ``i % 3`` offset by its place in a square lattice 0.6 m apart."""
     import dataclasses
 
     from mjswarm.scenarios.config import Robots
@@ -127,7 +127,9 @@ def _swarm_copy(result, n: int):
 
     tr = result.trajectory
     step = max(1, len(tr.t) // 800)
-    offset = np.random.default_rng(0).uniform(-4.0, 4.0, (n, 2))
+    side = int(np.ceil(np.sqrt(n / 3)))
+    k = np.arange(n) // 3
+    offset = 0.6 * (np.stack([k % side, k // side], -1) - (side - 1) / 2)
     pos = tr.pos[::step, np.arange(n) % tr.pos.shape[1]] + offset
     zeros = np.zeros_like(pos)
     scenario = dataclasses.replace(

@@ -75,11 +75,11 @@ def erode(mask):
 
 def robot_blob(frame, i):
     """Centroid (column, row) of robot i's disc: pixels of its palette hue, saturated, after an
-    erosion that removes its thin trail (2 px at 240 rows; the disc is 8 px across)."""
+    erosion that removes its path (2 px thick at 240 rows; the disc is 7.5 px across)."""
     hsv = np.apply_along_axis(lambda p: colorsys.rgb_to_hsv(*(p / 255.0)), -1, frame)
     hue = colorsys.rgb_to_hsv(*palette.rgba(palette.robot_rgb(i))[:3])[0]
     dh = np.abs((hsv[..., 0] - hue + 0.5) % 1.0 - 0.5)
-    mask = erode((dh < 0.05) & (hsv[..., 1] > 0.5) & (hsv[..., 2] > 0.3))
+    mask = erode((dh < 0.03) & (hsv[..., 1] > 0.5) & (hsv[..., 2] > 0.3))
     rows, cols = np.nonzero(mask)
     assert len(rows) >= 4, f"robot {i} not found in the frame"
     return np.array([cols.mean(), rows.mean()])
@@ -129,7 +129,7 @@ def test_following_camera_keeps_every_robot_in_view(run4):
     times = video.frame_times(float(tr.t[-1]), FPS)
     pos = video.sample_positions(tr.t, tr.pos, times)
     w, h = 640, 352
-    views = video.camera_views(pos, fps=FPS, aspect=w / h, camera="top", scenario=s)
+    views = video.camera_views(pos, fps=FPS, aspect=w / h, camera="follow", scenario=s)
     for k in range(len(times)):
         px = video.project_top(views, k, pos[k], w, h)
         assert (px[:, 0] > 8).all() and (px[:, 0] < w - 8).all(), k
@@ -156,7 +156,7 @@ def test_following_camera_keeps_up_with_sudden_fast_motion(run4):
     pos = np.zeros((len(times), 2, 2))
     pos[:, 1, 0] = 25.0 * np.clip(times - 1.0, 0.0, 2.0)
     w, h = 320, 240
-    views = video.camera_views(pos, fps=FPS, aspect=w / h, camera="top", scenario=run4.scenario)
+    views = video.camera_views(pos, fps=FPS, aspect=w / h, camera="follow", scenario=run4.scenario)
     for k in range(len(times)):
         px = video.project_top(views, k, pos[k], w, h)
         assert (px > 4).all() and (px[:, 0] < w - 4).all() and (px[:, 1] < h - 4).all(), k
@@ -180,7 +180,8 @@ def test_formation_is_the_triangle_of_side_d_des_around_the_target(run4):
         ({"width": 0}, r"width must be a positive integer"),
         ({"height": 4000}, r"height must be at most 2160"),
         ({"fps": 0}, r"fps must be a positive number"),
-        ({"camera": "side"}, r"camera must be one of top, perspective, fixed, got 'side'"),
+        ({"camera": "side"}, r"camera must be one of fixed, follow, perspective, got 'side'"),
+        ({"workers": 0}, r"workers must be a whole number of processes >= 1, got 0"),
     ],
 )
 def test_bad_options_raise_clear_errors_and_write_nothing(run4, tmp_path, kwargs, message):
@@ -295,7 +296,7 @@ def test_video_decodes_with_the_frames_asked_for(run4, tmp_path):
 @pytest.mark.render
 def test_comparison_has_four_distinct_labelled_tiles(quad_runs, tmp_path):
     out = tmp_path / "cmp.mp4"
-    video.render_comparison(quad_runs, out, width=640, height=480)
+    video.render_comparison(quad_runs, out, width=640, height=480, strip=False, workers=1)
     frames = read_frames(out)
     assert abs(len(frames) - math.ceil(2.0 * FPS)) <= 1  # the longest run sets the length
     assert frames.shape[1:] == (480, 640, 3)
@@ -304,8 +305,8 @@ def test_comparison_has_four_distinct_labelled_tiles(quad_runs, tmp_path):
     crops = [last[y : y + h, x : x + w] for x, y, w, h in tiles]
     for a in range(4):
         assert crops[a].var() > 50.0
-        for b in range(a + 1, 4):
-            assert np.abs(crops[a] - crops[b]).mean() > 2.0, (a, b)
+        for b in range(a + 1, 4):  # one framing: the paths, robots and labels differ
+            assert (np.abs(crops[a] - crops[b]).max(axis=-1) > 40).sum() > 100, (a, b)
     # the label box at each tile's top-left: darkened floor with bright text in it
     strips = [c[2:16, 2:150] for c in crops]
     for strip in strips:
@@ -316,11 +317,13 @@ def test_comparison_has_four_distinct_labelled_tiles(quad_runs, tmp_path):
             assert np.abs(strips[a] - strips[b]).mean() > 1.0  # different labels
     # merheb2018 / smc (1 s) holds its last frame; the others keep moving
     prev = frames[-25].astype(float)  # t = 1.2 s, after merheb2018 / smc ended
-    x, y, w, h = tiles[3]
-    held = np.abs(last[y : y + h, x : x + w] - prev[y : y + h, x : x + w]).mean()
-    x, y, w, h = tiles[0]
-    moving = np.abs(last[y : y + h, x : x + w] - prev[y : y + h, x : x + w]).mean()
-    assert held < 0.1 and moving > 1.0, (held, moving)
+
+    def changed(tile):  # pixels that changed clearly, outside the status box (time changes)
+        x, y, w, h = tile
+        diff = np.abs(last[y : y + h - 40, x : x + w] - prev[y : y + h - 40, x : x + w])
+        return int((diff.max(axis=-1) > 40).sum())
+
+    assert changed(tiles[3]) == 0 and changed(tiles[0]) > 30, (changed(tiles[3]), changed(tiles[0]))
 
 
 @pytest.mark.render
@@ -340,16 +343,16 @@ def test_writer_failure_midway_leaves_no_file(run4, tmp_path, monkeypatch):
         def close(self):
             self.inner.close()
 
-    monkeypatch.setattr(encode, "open_writer", Failing)
+    monkeypatch.setattr(encode, "open_writer", Failing)  # in this process: workers=1
     out = tmp_path / "v.mp4"
     with pytest.raises(RuntimeError, match=r"could not write video .*v\.mp4.*: disk full"):
-        video.render_video(run4, out, width=160, height=128)
+        video.render_video(run4, out, width=160, height=128, workers=1)
     assert list(tmp_path.iterdir()) == []
 
     # an older file under the final name is left as it was
     out.write_bytes(b"old video")
     with pytest.raises(RuntimeError, match="disk full"):
-        video.render_video(run4, out, width=160, height=128)
+        video.render_video(run4, out, width=160, height=128, workers=1)
     assert out.read_bytes() == b"old video"
     assert list(tmp_path.iterdir()) == [out]
 
@@ -372,7 +375,7 @@ def test_child_process_rendering_writes_the_same_video(run4, tmp_path):
         width=160,
         height=128,
         fps=10,
-        camera="top",
+        camera="follow",
         progress=lambda f, n: notes.append(f),
         antialias=False,
     )
@@ -433,8 +436,9 @@ def test_compare_parser_defaults():
         1280,
         720,
         30.0,
-        "top",
+        "fixed",
     )
+    assert not args.no_strip and args.video_workers is None
     assert args.func is cli._cmd_compare
 
 
@@ -473,8 +477,9 @@ def test_compare_command_writes_a_side_by_side_video(tmp_path, capsys):
     assert args.func(args) == 0
     frames = read_frames(out)
     assert frames.shape == (11, 128, 320, 3)
-    left, right = frames[-1, :, :160].astype(float), frames[-1, :, 160:].astype(float)
-    assert np.abs(left - right).mean() > 2.0
+    grid = 128 - video.strip_height(128)  # the plot strip under the grid
+    left, right = frames[-1, :grid, :160].astype(float), frames[-1, :grid, 160:].astype(float)
+    assert (np.abs(left - right).max(axis=-1) > 40).sum() > 30  # labels and robots differ
     assert f"wrote {out}" in capsys.readouterr().err
 
 
@@ -493,3 +498,127 @@ def test_playback_speed_sets_the_frames_and_the_duration(run4, tmp_path):
     np.testing.assert_allclose(video.frame_times(duration, 8, 4.0), np.arange(n) * 0.5)
     with pytest.raises(ValueError, match="speed must be a positive number"):
         video.render_video(run4, tmp_path / "x.mp4", width=160, height=128, speed=0)
+
+
+# --- fixed framing, markers, strip, workers (issue 15) -----------------------------------------
+
+
+def test_disc_stamps_many_points_in_one_batch():
+    img = np.zeros((40, 60, 3), np.uint8)
+    offsets = video.raster.disc_offsets(3.0)
+    assert len(offsets) == 29  # lattice points with dx^2 + dy^2 <= 9
+    pts = np.array([[10.5, 10.5], [30.5, 20.5], [59.5, 39.5]])  # the last one at a corner
+    colors = np.array([[255, 0, 0], [0, 255, 0], [0, 0, 255]], np.uint8)
+    video.raster.stamp(img, pts, colors, offsets)
+    assert tuple(img[10, 10]) == (255, 0, 0) and tuple(img[20, 30]) == (0, 255, 0)
+    assert (img[..., 0] > 0).sum() == 29 and (img[..., 1] > 0).sum() == 29
+    assert (img[..., 2] > 0).sum() == 11  # a quarter disc with its two half axes: 4 + 3 + 3 + 1
+    assert tuple(img[13, 10]) == (255, 0, 0) and tuple(img[14, 10]) == (0, 0, 0)
+
+
+def test_fixed_view_frames_every_panel_with_one_scale(quad_runs):
+    w, h = 320, 176
+    results = [r for _, r in quad_runs]
+    views = video.render.shared_view(results, 5, aspect=w / h)
+    assert np.ptp(views.center, axis=0).max() == 0 and np.ptp(views.half_height) == 0
+    margin = video.camera.FIXED_MARGIN * h
+    for r in results:
+        s = r.scenario
+        pts = [r.trajectory.pos.reshape(-1, 2)]
+        for ob in s.obstacles:
+            pts.append(video.scene._circle(ob.position, s.field.d_lim_obstacle))
+        pts.append(video.scene._circle(s.target.position, s.target.deploy_distance))
+        px = video.project_top(views, 0, np.concatenate(pts), w, h)
+        assert (px[:, 0] >= 0).all() and (px[:, 0] <= w).all()
+        assert (px[:, 1] >= margin - 1).all() and (px[:, 1] <= h - margin + 1).all()
+
+
+def test_strip_cursor_moves_with_time(quad_runs):
+    bar = video.strip.Strip(quad_runs, 640, 96, 2.0)
+    assert bar.image.shape == (96, 640, 3)
+    x0, x1 = bar.x_of(0.0), bar.x_of(2.0)
+    assert 0 < x0 < bar.x_of(1.0) < x1 < 640
+    assert bar.x_of(1.0) == pytest.approx((x0 + x1) / 2, abs=1)
+    out = np.empty_like(bar.image)
+    bar.draw(out, 1.0)
+    col = out[bar.rows, bar.x_of(1.0)]
+    assert (col == 255).all() and not (bar.image[bar.rows, bar.x_of(1.0)] == 255).all()
+
+
+def marker_color(frame, xy):
+    """Median colour of the 3 x 3 pixels around the point ``xy`` (column, row)."""
+    c, r = np.floor(xy).astype(int)
+    return np.median(frame[r - 1 : r + 2, c - 1 : c + 2].reshape(-1, 3), axis=0)
+
+
+@pytest.mark.render
+def test_comparison_shows_obstacle_and_target_where_projected(quad_runs, tmp_path):
+    """The decoded comparison (2 worker processes, plot strip) lasts ``frames / fps`` with
+    ``floor(D fps / speed) + 1`` frames, and in its first and last frame every panel shows the
+    obstacle's and the target's colours at their projected positions."""
+    out = tmp_path / "comparison.mp4"
+    width, height, fps, speed = 640, 400, 10, 2.0
+    video.render_comparison(quad_runs, out, width=width, height=height, fps=fps, speed=speed,
+                            workers=2)  # fmt: skip
+    frames = read_frames(out)
+    n, secs = imageio_ffmpeg.count_frames_and_secs(str(out))
+    duration = 2.0  # the longest run
+    assert len(frames) == n == int(duration * fps / speed) + 1
+    assert secs == pytest.approx(n / fps, abs=1.0 / fps)
+    grid = height - video.strip_height(height)
+    tiles = video.grid_layout(4, width, grid)
+    views = video.render.shared_view([r for _, r in quad_runs], n, aspect=tiles[0][2] / grid * 2)
+    for frame in (frames[0], frames[-1]):
+        for (_, result), (x, y, w, h) in zip(quad_runs, tiles, strict=True):
+            s = result.scenario
+            for where, rgb in (
+                (s.obstacles[0].position, palette.OBSTACLE),
+                (s.target.position, palette.TARGET),
+            ):
+                px = video.project_top(views, 0, np.asarray(where, float), w, h) + [x, y]
+                got = marker_color(frame, px)
+                assert np.abs(got - rgb).max() < 40, (s.field.kind, where, got, rgb)
+
+
+@pytest.mark.render
+def test_worker_copies_draw_the_frames_of_one_process(quad_runs, tmp_path):
+    """A frame maker sent to a worker (pickled) and started mid-video draws exactly the frames
+    of the maker that drew every frame before; the 2-worker video decodes to the 1-worker one
+    within H.264 noise."""
+    import pickle
+
+    opts = dict(width=320, height=240, fps=10, camera="fixed", antialias=False, speed=1.0,
+                strip=True)  # fmt: skip
+    maker = video.make_frames(quad_runs, **opts)
+    every = [maker.frame(k).copy() for k in range(len(maker.times))]
+    late = pickle.loads(pickle.dumps(maker))  # as a worker gets it: from the bare background
+    for k in range(12, len(maker.times)):
+        np.testing.assert_array_equal(late.frame(k), every[k], err_msg=f"frame {k}")
+    one, two = tmp_path / "one.mp4", tmp_path / "two.mp4"
+    video.render_comparison(quad_runs, one, **{k: v for k, v in opts.items() if k != "antialias"},
+                            workers=1)  # fmt: skip
+    video.render_comparison(quad_runs, two, **{k: v for k, v in opts.items() if k != "antialias"},
+                            workers=2)  # fmt: skip
+    a, b = read_frames(one).astype(float), read_frames(two).astype(float)
+    assert a.shape == b.shape == (21, 240, 320, 3)
+    assert np.abs(a - b).mean() < 1.0
+    assert np.abs(a - every).mean() < 6.0  # and both are the raw frames, encoded
+
+
+def test_bad_camera_on_the_command_line_is_one_line(tmp_path, capsys):
+    code = cli.main(["compare", "--out", str(tmp_path / "c.mp4"), "--camera", "side"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err == (
+        "mjswarm: error: camera must be one of fixed, follow, perspective, got 'side'"
+    )
+
+
+@pytest.mark.render
+def test_a_failing_worker_is_a_clear_error_and_leaves_no_file(run4, tmp_path):
+    maker = video.make_frames([(None, run4)], width=160, height=128, fps=10, camera="fixed",
+                              antialias=False, speed=1.0)  # fmt: skip
+    maker.panels[0].robot_px = maker.panels[0].robot_px[:30]  # frames 30.. cannot be drawn
+    out = tmp_path / "v.mp4"
+    with pytest.raises(RuntimeError, match=r"video worker 1 failed: IndexError"):
+        video.render.encode_frames(maker, str(out), fps=10, progress=None, workers=2)
+    assert list(tmp_path.iterdir()) == []

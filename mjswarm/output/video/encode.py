@@ -80,7 +80,8 @@ def encode_video(
     start = time.perf_counter()
     try:
         with atomic_path(path) as tmp:
-            _write(str(tmp), n_frames, make_frame, fps=fps, progress=progress, start=start)
+            frames = range(n_frames)
+            _write(str(tmp), frames, make_frame, fps=fps, progress=progress, start=start)
             if progress is not None:
                 progress(0.99, "checking the encoded file")
             count = count_frames(str(tmp))
@@ -98,9 +99,67 @@ def encode_video(
         raise RuntimeError(f"could not write video {path!r}: {message}") from e
 
 
+def write_frames(
+    path: str,
+    frames: range,
+    make_frame: Callable[[int], np.ndarray],
+    *,
+    fps: float,
+    progress: ProgressFn | None,
+) -> None:
+    """Stream frames ``make_frame(k)`` for ``k`` in ``frames`` into ``path`` (no checks; a
+    worker's segment)."""
+    _write(path, frames, make_frame, fps=fps, progress=progress, start=time.perf_counter())
+
+
+def concat_segments(
+    path: str,
+    segments: list[str],
+    n_frames: int,
+    *,
+    fps: float,
+    progress: ProgressFn | None,
+    start: float | None = None,
+) -> None:
+    """Join the H.264 ``segments`` in order into ``path`` without re-encoding (ffmpeg's concat
+    demuxer), atomically, and check that it holds ``n_frames`` frames.
+
+    Raises:
+        RuntimeError: ffmpeg failed or the frame count differs (``path`` is untouched).
+    """
+    import subprocess
+
+    import imageio_ffmpeg
+
+    try:
+        with atomic_path(path) as tmp:
+            listing = os.path.join(os.path.dirname(segments[0]), "segments.txt")
+            with open(listing, "w") as f:
+                f.writelines(f"file '{s}'\n" for s in segments)
+            cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-y", "-f", "concat",
+                   "-safe", "0", "-r", f"{fps:g}", "-i", listing, "-c", "copy", "-movflags",
+                   "+faststart", str(tmp)]  # fmt: skip
+            out = subprocess.run(cmd, capture_output=True, text=True)
+            if out.returncode != 0:
+                raise RuntimeError(f"ffmpeg could not join the segments: {out.stderr.strip()}")
+            if progress is not None:
+                progress(0.99, "checking the encoded file")
+            count = count_frames(str(tmp))
+            if count != n_frames:
+                raise RuntimeError(
+                    f"the encoded file holds {count} frames, {n_frames} were written"
+                )
+        if progress is not None:
+            rate = n_frames / max(time.perf_counter() - (start or time.perf_counter()), 1e-9)
+            progress(1.0, f"{n_frames} frames, {rate:.1f} frames/s")
+    except Exception as e:
+        message = " ".join(str(e).split()) or type(e).__name__
+        raise RuntimeError(f"could not write video {path!r}: {message}") from e
+
+
 def _write(
     tmp: str,
-    n_frames: int,
+    frames: range,
     make_frame: Callable[[int], np.ndarray],
     *,
     fps: float,
@@ -109,11 +168,12 @@ def _write(
 ) -> None:
     """Stream the frames through the writer into ``tmp``; the writer is closed either way."""
     writer = open_writer(tmp, fps)
+    n_frames = len(frames)
     step = max(1, n_frames // 100)
     try:
-        for k in range(n_frames):
+        for i, k in enumerate(frames):
             writer.append_data(make_frame(k))
-            done = k + 1
+            done = i + 1
             if progress is not None and (done % step == 0 or done == n_frames):
                 rate = done / max(time.perf_counter() - start, 1e-9)
                 progress(0.98 * done / n_frames, f"frame {done}/{n_frames}, {rate:.1f} frames/s")

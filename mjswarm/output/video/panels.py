@@ -143,8 +143,7 @@ class FixedPanel:
         rgb = palette.robot_rgbs(s.n_robots)
         self.fill = rgb
         self.path_rgb = rgb
-        path_width = max(2.0, round(height / 160))
-        self.path_offsets = raster.disc_offsets(path_width / 2)
+        self.path_offsets = raster.square_offsets(max(2, round(height / 160)))
 
         bg = render_background(s, views, width, height) if background is None else background
         self.background = self._decorate(bg.copy(), views, scale, tr.pos[-1])
@@ -250,7 +249,8 @@ class FixedPanel:
     def __getstate__(self):
         # a copy starts from the bare background (the paths are drawn again where it draws);
         # fonts are loaded again there too
-        return {**self.__dict__, "canvas": None, "drawn": -1, "_overlay": None}
+        # and the scenario stays here (a worker needs only arrays: it starts faster)
+        return {**self.__dict__, "scenario": None, "canvas": None, "drawn": -1, "_overlay": None}
 
     def close(self) -> None:
         pass

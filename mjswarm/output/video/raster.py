@@ -24,6 +24,14 @@ def disc_offsets(radius: float) -> np.ndarray:
     return np.stack([dy[inside], dx[inside]], -1)
 
 
+def square_offsets(width: int) -> np.ndarray:
+    """Pixel offsets ``(width^2, 2)`` (row, column) of a ``width`` pixels square brush (lines
+    ``width`` pixels thick when stamped along them)."""
+    r = np.arange(width) - width // 2
+    dy, dx = np.meshgrid(r, r, indexing="ij")
+    return np.stack([dy.ravel(), dx.ravel()], -1)
+
+
 def pixel_index(points: np.ndarray, offsets: np.ndarray, shape) -> tuple[np.ndarray, ...]:
     """Rows, columns and the point number of every ``points (M, 2)`` + ``offsets (K, 2)`` pixel
     inside a frame of ``shape (H, W, ...)``, ordered point by point."""

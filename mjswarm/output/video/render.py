@@ -27,6 +27,7 @@ import numpy as np
 from mjswarm import palette
 from mjswarm.output.video import encode, gl
 from mjswarm.output.video.camera import (
+    Views,
     check_options,
     check_speed,
     check_workers,
@@ -38,7 +39,7 @@ from mjswarm.output.video.encode import ProgressFn, check_path
 from mjswarm.output.video.panels import FixedPanel, FollowPanel
 from mjswarm.output.video.raster import BACKGROUND
 from mjswarm.output.video.strip import Strip, strip_height
-from mjswarm.output.video.workers import ParallelFrames, resolve_workers
+from mjswarm.output.video.workers import encode_in_workers, resolve_workers
 
 if TYPE_CHECKING:
     from mjswarm.studies.run import RunResult
@@ -82,6 +83,15 @@ class GridFrames:
     def close(self) -> None:
         for p in self.panels:
             p.close()
+
+
+def shared_view(results: Sequence[RunResult], n_frames: int, *, aspect: float) -> Views:
+    """The fixed view that every panel of ``results`` shares (about 2000 of each run's
+    samples, its obstacles' regions and its target's deploy circle in view)."""
+    items = [
+        (r.scenario, r.trajectory.pos[:: max(1, len(r.trajectory.t) // 2000)]) for r in results
+    ]
+    return fixed_view(items, n_frames, aspect=aspect)
 
 
 def make_frames(
@@ -142,8 +152,7 @@ def encode_frames(
     if w == 1:
         encode.encode_video(path, n, maker.frame, fps=fps, progress=progress)
         return
-    with ParallelFrames(maker, n, w) as frames:
-        encode.encode_video(path, n, frames, fps=fps, progress=progress)
+    encode_in_workers(maker, path, n_frames=n, fps=fps, workers=w, progress=progress)
 
 
 def render_runs(
