@@ -1,12 +1,14 @@
 """Rendering runs into mp4 files: one run (:func:`render_video`) or a comparison grid of 2-4 runs
-(:func:`render_comparison`), and the frames-per-second benchmark.
+(:func:`render_comparison`), and the frames-per-second benchmarks.
 
-Nothing is simulated here. For frame ``k`` the robots' positions at simulation time
-``t_k = k / fps`` (:func:`~mjswarm.output.video.camera.sample_positions`) are written into
-``qpos`` (robot ``i`` owns ``qpos[2i:2i+2]``, its world x, y), ``mj_forward`` places the bodies
-(with MuJoCo's global callbacks lifted, so no controller runs during the replay) and
-``mujoco.Renderer`` draws the frame with the decorations of
-:mod:`~mjswarm.output.video.scene`.
+Nothing is simulated here. Frame ``k`` shows simulation time ``t_k = k speed / fps``
+(:func:`~mjswarm.output.video.camera.frame_times`). Each run is a panel
+(:mod:`~mjswarm.output.video.panels`): in the default fixed view MuJoCo renders the scene
+without robots once and the paths, markers and text are drawn in pixels on it; the tracking
+views replay the positions into ``qpos`` and render every frame. :class:`GridFrames` puts the
+panels on the canvas, with the plot strip (:mod:`~mjswarm.output.video.strip`) under them, and
+:func:`encode_frames` encodes the frames in this process or in worker processes
+(:mod:`~mjswarm.output.video.workers`).
 
 Comparisons are synchronised by simulation time; a run shorter than the longest holds its last
 frame, and the bands around the tiles (:func:`~mjswarm.output.video.camera.grid_layout`) are

@@ -1,5 +1,6 @@
-"""What a video draws over the model (floor, robots, obstacle posts and their repulsive regions,
-the target pad), in MuJoCo's scene, and the text overlay drawn with Pillow on each frame.
+"""What the tracking views (``follow``, ``perspective``) draw over the model (floor, robots,
+obstacle posts and their repulsive regions, the target pad), in MuJoCo's scene, and the text
+overlay drawn with Pillow on each frame (every view).
 
 Colours come from :mod:`mjswarm.palette`, so a robot looks as it does in the figures and the
 rerun recording:
