@@ -13,9 +13,9 @@ text), with colours from :mod:`mjswarm.palette`:
 * full paths from the start, drawn once into a persistent canvas as the frames advance
   (``PATH_SUBSTEPS`` trajectory samples per frame, blended ``PATH_ALPHA`` over the
   background), so a frame costs the same at the end of a run as at its start;
-* obstacle and target markers on top of the paths, and the robots as discs ``ROBOT_PX``
-  pixels in radius (at least; a robot larger on screen keeps its size) with a dark rim, all
-  robots in one batch;
+* obstacle and target markers on top of the paths, and the robots as discs of
+  :func:`marker_px` pixels in radius (at least; a robot larger on screen keeps its size) with
+  a dark rim, all robots in one batch;
 * the label (top left) and time, phase and playback speed (bottom left).
 
 A frame depends only on its index: the canvas is drawn segment by segment in one order
@@ -27,6 +27,7 @@ in the process that draws them.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -44,9 +45,16 @@ PATH_ALPHA = 0.8  # opacity of a path over the floor
 OUTLINE_ALPHA = 0.9  # opacity of the outlines (regions, deploy circle, formation)
 
 
-def marker_px(height: int) -> float:
-    """Radius [px] of a robot's disc in a tile ``height`` pixels tall (4.5 px at 288)."""
-    return max(3.0, height / 64)
+SMALL_SWARM = 30  # robots; larger swarms get smaller discs (down to MIN_MARKER_PX)
+MIN_MARKER_PX = 3.0  # [px] smallest disc radius
+
+
+def marker_px(height: int, n_robots: int = 1) -> float:
+    """Radius [px] of a robot's disc in a tile ``height`` pixels tall: ``height / 64`` (4.5 px
+    at 288) up to ``SMALL_SWARM`` robots, shrinking as ``1 / sqrt(n)`` beyond (so that a large
+    swarm covers about the same area), never below ``MIN_MARKER_PX``."""
+    shrink = min(1.0, math.sqrt(SMALL_SWARM / max(n_robots, 1)))
+    return max(MIN_MARKER_PX, height / 64 * shrink)
 
 
 def status_line(t: float, phase: str, speed: float) -> str:
@@ -137,13 +145,13 @@ class FixedPanel:
         self.path_px = px(np.append(dense, self.times[-1])).astype(np.float32)  # (S, N, 2)
 
         scale = height / (2.0 * views.half_height[0])  # [px/m]
-        self.radius = max(marker_px(height), s.plant.radius * scale)
+        self.radius = max(marker_px(height, s.n_robots), s.plant.radius * scale)
         self.disc_offsets = raster.disc_offsets(self.radius)
         self.rim_offsets = raster.disc_offsets(self.radius + 1.2)
-        rgb = palette.robot_rgbs(s.n_robots)
-        self.fill = rgb
-        self.path_rgb = rgb
-        self.path_offsets = raster.square_offsets(max(2, round(height / 160)))
+        self.fill = palette.robot_rgbs(s.n_robots)
+        path_width = max(2, round(height / 160))
+        self.path_offsets = raster.square_offsets(path_width)
+        self.path_spacing = path_width / 2  # [px] between brush stamps
 
         bg = render_background(s, views, width, height) if background is None else background
         self.background = self._decorate(bg.copy(), views, scale, tr.pos[-1])
@@ -161,6 +169,7 @@ class FixedPanel:
         longest = max(PHASE_NAMES, key=len)
         self.template = status_line(888.8, longest, speed)
         self.drawn = -1  # last frame whose paths are in the canvas
+        self._tinted: np.ndarray | None = None  # (colours, H * W, 3) paths over the floor
         self._overlay: Overlay | None = overlay
 
     def _decorate(self, img, views, scale, final_pos) -> np.ndarray:
@@ -206,23 +215,31 @@ class FixedPanel:
         samples at a time (the same batches whichever frames a process draws)."""
         if self.canvas is None:
             self.canvas = self.background.copy()
-        bg, canvas, free = self.background, self.canvas, ~self.protect
+        if self._tinted is None:  # each palette colour blended over the background, once
+            bg = self.background.astype(np.float32) * (1 - PATH_ALPHA)
+            tint = palette.ROBOTS.astype(np.float32) * PATH_ALPHA
+            n_tints = min(len(palette.ROBOTS), self.path_px.shape[1])
+            self._tinted = np.stack([(bg + tint[c] + 0.5).astype(np.uint8).reshape(-1, 3)
+                                     for c in range(n_tints)])  # fmt: skip
+        canvas = self.canvas.reshape(-1, 3)
+        free = ~self.protect.ravel()
+        width = self.background.shape[1]
         while self.drawn < k:
             f = self.drawn + 1
+            n = self.path_px.shape[1]
             if f == 0:
-                pts = self.path_px[:1]  # (1, N, 2): the starts
+                flat, robot = self.path_px[0], np.arange(n)  # the starts
             else:
                 seg = self.path_px[(f - 1) * PATH_SUBSTEPS : f * PATH_SUBSTEPS + 1]
-                pts = raster.segment_points(seg[:-1], seg[1:])  # (S, substeps, N, 2)
-                pts = pts.reshape(-1, *pts.shape[2:])
-            n_pts = pts.shape[0]
-            flat = pts.transpose(1, 0, 2).reshape(-1, 2)  # robot by robot
-            rows, cols, which = raster.pixel_index(flat, self.path_offsets, canvas.shape)
-            keep = free[rows, cols]
-            rows, cols, robot = rows[keep], cols[keep], which[keep] // n_pts
-            rgb = self.path_rgb[robot].astype(np.float32)
-            base = bg[rows, cols].astype(np.float32)
-            canvas[rows, cols] = (base * (1 - PATH_ALPHA) + rgb * PATH_ALPHA + 0.5).astype(np.uint8)
+                a = seg[:-1].transpose(1, 0, 2).reshape(-1, 2)  # robot by robot
+                b = seg[1:].transpose(1, 0, 2).reshape(-1, 2)
+                flat, owner = raster.segment_points(a, b, self.path_spacing)
+                robot = owner // PATH_SUBSTEPS
+            rows, cols, which = raster.pixel_index(flat, self.path_offsets, self.canvas.shape)
+            at = rows * width + cols
+            keep = free[at]
+            at, robot = at[keep], robot[which[keep]]
+            canvas[at] = self._tinted[robot % len(palette.ROBOTS), at]
             self.drawn = f
 
     def draw(self, out: np.ndarray, k: int) -> None:
@@ -250,7 +267,8 @@ class FixedPanel:
         # a copy starts from the bare background (the paths are drawn again where it draws);
         # fonts are loaded again there too
         # and the scenario stays here (a worker needs only arrays: it starts faster)
-        return {**self.__dict__, "scenario": None, "canvas": None, "drawn": -1, "_overlay": None}
+        return {**self.__dict__, "scenario": None, "canvas": None, "drawn": -1, "_overlay": None,
+                "_tinted": None}  # fmt: skip
 
     def close(self) -> None:
         pass

@@ -52,10 +52,15 @@ def stamp(img: np.ndarray, points: np.ndarray, colors: np.ndarray, offsets: np.n
     img[rows, cols] = colors[which] if colors.ndim == 2 else colors
 
 
-def segment_points(a: np.ndarray, b: np.ndarray, spacing: float = 1.0) -> np.ndarray:
-    """Points ``(S + 1, ...)`` [px] along the segments ``a (..., 2)`` -> ``b (..., 2)``, at most
-    ``spacing`` pixels apart (``S`` from the longest segment, capped at 512)."""
-    length = float(np.max(np.linalg.norm(b - a, axis=-1), initial=0.0))
-    n = int(min(512, max(1, np.ceil(length / spacing))))
-    w = np.linspace(0.0, 1.0, n + 1).reshape(-1, *([1] * a.ndim))
-    return a[None] * (1.0 - w) + b[None] * w
+def segment_points(
+    a: np.ndarray, b: np.ndarray, spacing: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points ``(P, 2)`` [px] along each segment ``a[i] -> b[i]`` (``a, b (M, 2)``), both ends
+    included and at most ``spacing`` pixels apart (at most 512 steps a segment), segment by
+    segment, and the segment ``(P,)`` each point belongs to."""
+    length = np.linalg.norm(b - a, axis=-1)
+    steps = np.clip(np.ceil(length / spacing), 1, 512).astype(np.int64)  # (M,)
+    owner = np.repeat(np.arange(len(a)), steps + 1)
+    first = np.concatenate([[0], np.cumsum(steps + 1)[:-1]])
+    w = ((np.arange(len(owner)) - first[owner]) / steps[owner])[:, None]
+    return a[owner] + (b - a)[owner] * w, owner

@@ -225,7 +225,10 @@ def render_video(
         antialias: Multisample anti-aliasing of the tracking views (2-3x slower on llvmpipe).
         speed: Simulated seconds per video second (4: an 80 s run plays in 20 s).
         strip: The robot-target distance plot under the video, with a time cursor.
-        workers: Processes drawing frames (``None``: one per CPU; 1: this process only).
+        workers: Processes drawing and encoding frames (``None``: one per CPU; 1: this
+            process only). They are ``spawn`` processes, which import the calling script
+            again: a script calling this with ``workers != 1`` needs the
+            ``if __name__ == "__main__":`` guard (as for any ``multiprocessing`` use).
 
     Returns:
         ``path`` as a string.
