@@ -622,3 +622,15 @@ def test_a_failing_worker_is_a_clear_error_and_leaves_no_file(run4, tmp_path):
     with pytest.raises(RuntimeError, match=r"video worker 1 failed: IndexError"):
         video.render.encode_frames(maker, str(out), fps=10, progress=None, workers=2)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_markers_are_discs_with_a_rim_drawn_in_order():
+    img = np.zeros((20, 30, 3), np.uint8)
+    fill = np.array([[200, 0, 0], [0, 200, 0]], np.uint8)
+    video.raster.stamp_markers(
+        img, np.array([[8.5, 10.5], [12.5, 10.5]]), fill, 3.0, 1.2, (9, 9, 9)
+    )
+    assert tuple(img[10, 6]) == (200, 0, 0)  # robot 0's disc, left of robot 1's rim
+    assert tuple(img[10, 12]) == (0, 200, 0) and tuple(img[10, 16]) == (9, 9, 9)  # rim at r 4
+    assert tuple(img[10, 8]) == (9, 9, 9)  # the later marker's rim covers the earlier disc
+    assert tuple(img[10, 17]) == (0, 0, 0)  # outside

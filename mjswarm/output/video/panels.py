@@ -42,6 +42,7 @@ if TYPE_CHECKING:
 
 PATH_SUBSTEPS = 4  # trajectory samples per frame along the drawn paths
 PATH_ALPHA = 0.8  # opacity of a path over the floor
+RIM_PX = 1.2  # [px] dark ring around a robot's disc
 OUTLINE_ALPHA = 0.9  # opacity of the outlines (regions, deploy circle, formation)
 
 
@@ -146,8 +147,6 @@ class FixedPanel:
 
         scale = height / (2.0 * views.half_height[0])  # [px/m]
         self.radius = max(marker_px(height, s.n_robots), s.plant.radius * scale)
-        self.disc_offsets = raster.disc_offsets(self.radius)
-        self.rim_offsets = raster.disc_offsets(self.radius + 1.2)
         self.fill = palette.robot_rgbs(s.n_robots)
         path_width = max(2, round(height / 160))
         self.path_offsets = raster.square_offsets(path_width)
@@ -250,8 +249,7 @@ class FixedPanel:
         for pts, rgb, offsets in self.markers:
             raster.stamp(out, pts, rgb, offsets)
         pts = self.robot_px[k]
-        raster.stamp(out, pts, np.array(raster.BACKGROUND, np.uint8), self.rim_offsets)
-        raster.stamp(out, pts, self.fill, self.disc_offsets)
+        raster.stamp_markers(out, pts, self.fill, self.radius, RIM_PX, raster.BACKGROUND)
         if self._overlay is None:
             self._overlay = Overlay(self.height)
         line = status_line(float(self.times[k]), self.phase[k], self.speed)

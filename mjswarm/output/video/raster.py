@@ -32,15 +32,35 @@ def square_offsets(width: int) -> np.ndarray:
     return np.stack([dy.ravel(), dx.ravel()], -1)
 
 
-def pixel_index(points: np.ndarray, offsets: np.ndarray, shape) -> tuple[np.ndarray, ...]:
-    """Rows, columns and the point number of every ``points (M, 2)`` + ``offsets (K, 2)`` pixel
-    inside a frame of ``shape (H, W, ...)``, ordered point by point."""
+def pixel_index(
+    points: np.ndarray, offsets: np.ndarray, shape, *, offset_index: bool = False
+) -> tuple[np.ndarray, ...]:
+    """Rows, columns and the point number (and with ``offset_index`` the offset number) of every
+    ``points (M, 2)`` + ``offsets (K, 2)`` pixel inside a frame of ``shape (H, W, ...)``,
+    ordered point by point."""
     base = np.floor(np.asarray(points, float)).astype(np.int64)  # (M, 2) column, row
     rows = base[:, None, 1] + offsets[None, :, 0]
     cols = base[:, None, 0] + offsets[None, :, 1]
     which = np.broadcast_to(np.arange(len(base))[:, None], rows.shape)
     ok = (rows >= 0) & (rows < shape[0]) & (cols >= 0) & (cols < shape[1])
+    if offset_index:
+        k = np.broadcast_to(np.arange(len(offsets))[None, :], rows.shape)
+        return rows[ok], cols[ok], which[ok], k[ok]
     return rows[ok], cols[ok], which[ok]
+
+
+def stamp_markers(
+    img: np.ndarray, points: np.ndarray, fill: np.ndarray, radius: float, rim: float, rim_rgb
+) -> None:
+    """Discs of ``radius`` [px] in the colours ``fill (M, 3)`` ringed by ``rim`` pixels of
+    ``rim_rgb``, at ``points (M, 2)``: one assignment for all, marker by marker."""
+    if len(points) == 0:
+        return
+    offsets = disc_offsets(radius + rim)
+    inside = (offsets**2).sum(axis=1) <= radius * radius + 1e-9  # (K,)
+    rows, cols, which, k = pixel_index(points, offsets, img.shape, offset_index=True)
+    fill = np.asarray(fill, np.uint8)
+    img[rows, cols] = np.where(inside[k][:, None], fill[which], np.asarray(rim_rgb, np.uint8))
 
 
 def stamp(img: np.ndarray, points: np.ndarray, colors: np.ndarray, offsets: np.ndarray) -> None:
