@@ -1,0 +1,86 @@
+"""Batched pixel drawing with NumPy on ``(H, W, 3)`` uint8 frames: discs stamped at many points
+in one fancy-indexed assignment (robot markers, path dots), never one call per robot.
+
+A disc of radius ``r`` [px] is the set of pixel offsets ``(dy, dx)`` with ``dx^2 + dy^2 <= r^2``
+(:func:`disc_offsets`); :func:`stamp` writes colours at every point + offset that falls inside
+the frame, in the order of the points (a later point wins where discs overlap). Points are
+pixel coordinates ``(column, row)`` as :func:`~mjswarm.output.video.camera.project_top` gives
+them; the pixel that contains a point is ``floor`` of it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+BACKGROUND = (24, 24, 28)  # RGB of the bands around tiles, the plot strip, marker outlines
+
+
+def disc_offsets(radius: float) -> np.ndarray:
+    """Pixel offsets ``(K, 2)`` (row, column) of a filled disc of ``radius`` [px]."""
+    r = max(float(radius), 0.5)
+    n = int(np.ceil(r))
+    dy, dx = np.mgrid[-n : n + 1, -n : n + 1]
+    inside = dx * dx + dy * dy <= r * r + 1e-9
+    return np.stack([dy[inside], dx[inside]], -1)
+
+
+def square_offsets(width: int) -> np.ndarray:
+    """Pixel offsets ``(width^2, 2)`` (row, column) of a ``width`` pixels square brush (lines
+    ``width`` pixels thick when stamped along them)."""
+    r = np.arange(width) - width // 2
+    dy, dx = np.meshgrid(r, r, indexing="ij")
+    return np.stack([dy.ravel(), dx.ravel()], -1)
+
+
+def pixel_index(
+    points: np.ndarray, offsets: np.ndarray, shape, *, offset_index: bool = False
+) -> tuple[np.ndarray, ...]:
+    """Rows, columns and the point number (and with ``offset_index`` the offset number) of every
+    ``points (M, 2)`` + ``offsets (K, 2)`` pixel inside a frame of ``shape (H, W, ...)``,
+    ordered point by point."""
+    base = np.floor(np.asarray(points, float)).astype(np.int64)  # (M, 2) column, row
+    rows = base[:, None, 1] + offsets[None, :, 0]
+    cols = base[:, None, 0] + offsets[None, :, 1]
+    which = np.broadcast_to(np.arange(len(base))[:, None], rows.shape)
+    ok = (rows >= 0) & (rows < shape[0]) & (cols >= 0) & (cols < shape[1])
+    if offset_index:
+        k = np.broadcast_to(np.arange(len(offsets))[None, :], rows.shape)
+        return rows[ok], cols[ok], which[ok], k[ok]
+    return rows[ok], cols[ok], which[ok]
+
+
+def stamp_markers(
+    img: np.ndarray, points: np.ndarray, fill: np.ndarray, radius: float, rim: float, rim_rgb
+) -> None:
+    """Discs of ``radius`` [px] in the colours ``fill (M, 3)`` ringed by ``rim`` pixels of
+    ``rim_rgb``, at ``points (M, 2)``: one assignment for all, marker by marker."""
+    if len(points) == 0:
+        return
+    offsets = disc_offsets(radius + rim)
+    inside = (offsets**2).sum(axis=1) <= radius * radius + 1e-9  # (K,)
+    rows, cols, which, k = pixel_index(points, offsets, img.shape, offset_index=True)
+    fill = np.asarray(fill, np.uint8)
+    img[rows, cols] = np.where(inside[k][:, None], fill[which], np.asarray(rim_rgb, np.uint8))
+
+
+def stamp(img: np.ndarray, points: np.ndarray, colors: np.ndarray, offsets: np.ndarray) -> None:
+    """Write ``colors (M, 3)`` (or one ``(3,)``) as discs ``offsets`` at ``points (M, 2)``."""
+    if len(points) == 0:
+        return
+    rows, cols, which = pixel_index(points, offsets, img.shape)
+    colors = np.asarray(colors, np.uint8)
+    img[rows, cols] = colors[which] if colors.ndim == 2 else colors
+
+
+def segment_points(
+    a: np.ndarray, b: np.ndarray, spacing: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points ``(P, 2)`` [px] along each segment ``a[i] -> b[i]`` (``a, b (M, 2)``), both ends
+    included and at most ``spacing`` pixels apart (at most 512 steps a segment), segment by
+    segment, and the segment ``(P,)`` each point belongs to."""
+    length = np.linalg.norm(b - a, axis=-1)
+    steps = np.clip(np.ceil(length / spacing), 1, 512).astype(np.int64)  # (M,)
+    owner = np.repeat(np.arange(len(a)), steps + 1)
+    first = np.concatenate([[0], np.cumsum(steps + 1)[:-1]])
+    w = ((np.arange(len(owner)) - first[owner]) / steps[owner])[:, None]
+    return a[owner] + (b - a)[owner] * w, owner
