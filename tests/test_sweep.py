@@ -190,7 +190,7 @@ def test_set_accepts_sub_tables_and_dotted_keys(tmp_path):
 
 
 BAD_FILES = [
-    ('base = "paper"\ncolour = 1\n', "unknown key 'colour'; allowed: base, seed, repeats, set"),
+    ('base = "paper"\ncolour = 1\n', "unknown key 'colour'; allowed: base, seed, repeats, record_every, set"),
     ('base = "nope"\n', "base 'nope' is neither a bundled scenario"),
     ("seed = -1\n", "seed must be an integer >= 0, got -1"),
     ("repeats = 0\n", "repeats must be an integer >= 1, got 0"),
