@@ -152,5 +152,8 @@ def test_a_sensing_range_shorter_than_the_interaction_range_is_refused():
 
     with pytest.raises(ConfigError, match=r"field.sensing_range = 6 m .* 7.2 m"):
         scenario_from_dict({"field": {"kind": "olfati2006"}, "formation": {"desired_distance": 6}})
-    ok = {"field": {"kind": "olfati2006", "sensing_range": 7.2}, "formation": {"desired_distance": 6}}
+    ok = {
+        "field": {"kind": "olfati2006", "sensing_range": 7.2},
+        "formation": {"desired_distance": 6},
+    }
     assert scenario_from_dict(ok).field.sensing_range == 7.2

@@ -56,7 +56,8 @@ SWEEP_B = SHORT.format(
     body='"plant.speed_limit" = false\n"plant.max_force" = 1e300\n'
     '[axes]\n"plant.mass" = [1.0, 1e-12, -1.0]\n',
 )
-IGNORED = {"worker", "finished_at", "wall_time", "summary"}  # differ between two executions
+# differ between two executions (hosts, times)
+IGNORED = {"worker", "finished_at", "wall_time", "step_cost", "summary"}
 # The scheduler serves HTTP (health, metrics) even with dashboard_address=None, on port 8787 by
 # default, and warns when that port is taken (a second cluster, another user's): a random port.
 CLUSTER = dict(
@@ -190,7 +191,10 @@ def test_set_accepts_sub_tables_and_dotted_keys(tmp_path):
 
 
 BAD_FILES = [
-    ('base = "paper"\ncolour = 1\n', "unknown key 'colour'; allowed: base, seed, repeats, record_every, set"),
+    (
+        'base = "paper"\ncolour = 1\n',
+        "unknown key 'colour'; allowed: base, seed, repeats, record_every, set",
+    ),
     ('base = "nope"\n', "base 'nope' is neither a bundled scenario"),
     ("seed = -1\n", "seed must be an integer >= 0, got -1"),
     ("repeats = 0\n", "repeats must be an integer >= 1, got 0"),
@@ -365,7 +369,7 @@ def test_a_row_is_the_summary_of_the_same_run(db_a):
     direct = run_scenario(scenario).summary()
     expect = sw.run_metrics(direct, scenario)
     for k in sw.METRIC_NAMES:
-        if k != "wall_time":
+        if k not in ("wall_time", "step_cost"):  # timings
             assert row[k] == expect[k], k
     assert row["status"] == "ok" and row["error"] is None and row["attempts"] == 1
     assert json.loads(row["overrides"]) == run.overrides

@@ -16,6 +16,7 @@ import pytest
 from mjswarm import cli, palette
 from mjswarm.output import video
 from mjswarm.output.video import encode, gl, render, scene
+from mjswarm.robot import kinds
 from mjswarm.scenarios import load_scenario, with_changes
 from mjswarm.studies.run import run_scenario
 
@@ -417,7 +418,8 @@ def test_parse_runs_accepts_the_grid_and_rejects_bad_items():
         ("merheb2018", "smc"),
         ("elkilany2020", "pid"),
     ]
-    allowed = r"FIELD/CONTROLLER with FIELD in \{elkilany2020, merheb2018\} and CONTROLLER in"
+    fields = ", ".join(kinds.names("field"))
+    allowed = rf"FIELD/CONTROLLER with FIELD in \{{{fields}\}} and CONTROLLER in"
     for bad in ("merheb2018/lqr,elkilany2020/pid", "merheb2018,elkilany2020/pid", "x/pid,y/smc"):
         with pytest.raises(ValueError, match=allowed) as e:
             video.parse_runs(bad)
