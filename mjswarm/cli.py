@@ -183,8 +183,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     runs = [(base.controller.kind if not args.compare else None, base)]
     if args.compare:
         runs = [(label, with_changes(base, overrides)) for label, overrides in _compare(args)]
-    from mjswarm.studies.run import check_memory
+    from mjswarm.studies.run import check_memory, default_record_every
 
+    if args.record_every is None:  # every step, unless the recording would pass 500 MB
+        args.record_every = max(default_record_every(scenario) for _, scenario in runs)
+        if args.record_every > 1 and not args.quiet:
+            print(
+                f"mjswarm: recording one sample in {args.record_every} steps (keeps the "
+                "recording under 500 MB; --record-every 1 keeps every step)",
+                file=sys.stderr,
+            )
     for _, scenario in runs:  # before any output is opened or model built
         check_memory(scenario, args.record_every)
     _check_run_outputs(args)
@@ -535,9 +543,10 @@ def _parser_run(sub) -> None:
     p.add_argument(
         "--record-every",
         type=_positive_int,
-        default=1,
+        default=None,
         metavar="K",
-        help="keep one sample in K physics steps (long or large runs; default 1: every step)",
+        help="keep one sample in K physics steps (default: every step, or as few as keep the "
+        "recording under 500 MB for large swarms)",
     )
     p.set_defaults(func=_cmd_run)
 

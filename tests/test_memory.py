@@ -139,3 +139,17 @@ def test_cli_refuses_a_run_whose_recording_exceeds_memory_before_building(
     k = int(err.rsplit("--record-every ", 1)[1].rstrip(")"))
     assert _independent_bytes(100_000, 10**6, k) <= 8e9 < _independent_bytes(100_000, 10**6, k - 1)
     assert not out.exists() and not rrd.exists()
+
+
+def test_the_default_stride_keeps_small_runs_whole_and_large_ones_under_budget():
+    from mjswarm.scenarios import load_scenario
+    from mjswarm.sim.simulation import recording_bytes
+    from mjswarm.studies.run import RECORDING_BUDGET, default_record_every
+
+    for name in ("paper", "swarm12"):
+        assert default_record_every(load_scenario(name)) == 1
+    s = load_scenario("swarm1000")
+    steps = round(s.duration / s.timestep)
+    k = default_record_every(s)
+    assert recording_bytes(s.n_robots, steps, k) <= RECORDING_BUDGET  # the smallest that fits
+    assert recording_bytes(s.n_robots, steps, k - 1) > RECORDING_BUDGET

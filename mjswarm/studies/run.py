@@ -148,7 +148,23 @@ def offline_phases(scenario: Scenario, traj: Trajectory) -> Phases:
     )
 
 
+RECORDING_BUDGET = 500e6  # [bytes] the default record_every keeps a run's recording under this
 MEMORY_HEADROOM = 0.5  # the suggested record_every leaves half the available memory to the rest
+
+
+def default_record_every(scenario: Scenario, budget: float = RECORDING_BUDGET) -> int:
+    """The smallest ``record_every`` whose recording
+    (:func:`~mjswarm.sim.simulation.recording_bytes`) fits in ``budget`` [bytes]: 1 (every
+    step) for the paper's scenarios (16 MB) and swarm12 (78 MB); larger swarms keep fewer
+    samples (swarm100: 2, swarm1000: 9), so their recordings stay well inside the memory."""
+    n, steps = scenario.n_robots, round(scenario.duration / scenario.timestep)
+    if recording_bytes(n, steps, 1) <= budget:
+        return 1
+    lo, hi = 1, max(steps, 1)  # over budget at lo; the bytes fall as record_every grows
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if recording_bytes(n, steps, mid) <= budget else (mid, hi)
+    return hi
 
 
 def check_memory(scenario: Scenario, record_every: int = 1, available: int | None = None) -> None:
