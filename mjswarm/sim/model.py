@@ -38,6 +38,20 @@ def model_path(name: str) -> str:
         return str(Path(__file__).resolve().parents[2] / "models" / name)
 
 
+FLOOR_MARGIN = 50.0  # [m] floor drawn beyond the farthest start, obstacle or target
+
+
+def floor_half_size(scenario: Scenario) -> float:
+    """Half the side [m] of a floor square that holds every start, obstacle and the target with
+    ``FLOOR_MARGIN`` to spare (the arena's 100 m is kept when it is larger)."""
+    pts = [
+        *scenario.robots.initial,
+        scenario.target.position,
+        *(o.position for o in scenario.obstacles),
+    ]
+    return float(np.max(np.abs(np.asarray(pts)))) + FLOOR_MARGIN
+
+
 def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     """The uncompiled model of ``scenario``: arena + robots + obstacles + target.
 
@@ -47,6 +61,8 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     (0.1 s for 1000 robots instead of ≈20 s)."""
     arena = mujoco.MjSpec.from_file(model_path("arena.xml"))
     arena.option.timestep = scenario.timestep
+    floor = arena.geom("floor")  # a plane collides everywhere but is drawn within its size
+    floor.size[:2] = max(floor.size[0], floor_half_size(scenario))
     world = arena.worldbody
     robot = mujoco.MjSpec.from_file(model_path("robot.xml"))
     robot.body("base").mass = scenario.plant.mass

@@ -78,11 +78,13 @@ def render_background(scenario, views: Views, width: int, height: int) -> np.nda
     import mujoco
 
     from mjswarm.scenarios.config import Robots
-    from mjswarm.sim.model import build_model
+    from mjswarm.sim.model import build_model, floor_half_size
 
     # one robot is enough for a model (hidden below); the background of 1000 costs that of 1
     bare = dataclasses.replace(scenario, robots=Robots(initial=scenario.robots.initial[:1]))
     model = build_model(bare)
+    floor = model.geom("floor").id  # wider than any view of the whole swarm (the frame is 16:9)
+    model.geom_size[floor, :2] = max(model.geom_size[floor, 0], 2 * floor_half_size(scenario))
     for g in range(model.ngeom):
         if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, model.geom_bodyid[g]).startswith(
             "robot"
