@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjswarm.scenarios import layout
+from mjswarm.scenarios import layout, load_scenario
 from mjswarm.sim.model import build_model, initial_data, model_path, model_xml
 
 
@@ -97,11 +97,13 @@ def test_models_found_and_shipped_in_wheel(tmp_path):
 def attach_spec(scenario):
     """The builder before issue 13 (``MjSpec.attach`` per robot), kept here as the reference."""
     from mjswarm import palette
-    from mjswarm.sim.model import KEYFRAME, userdata_size
+    from mjswarm.sim.model import KEYFRAME, floor_half_size, userdata_size
 
     arena = mujoco.MjSpec.from_file(model_path("arena.xml"))
     arena.copy_during_attach = True
     arena.option.timestep = scenario.timestep
+    floor = arena.geom("floor")  # the floor grown for large swarms (later than the attach builder)
+    floor.size[:2] = max(floor.size[0], floor_half_size(scenario))
     robot = mujoco.MjSpec.from_file(model_path("robot.xml"))
     robot.body("base").mass = scenario.plant.mass
     robot.geom("shell").size[0] = scenario.plant.radius
@@ -291,3 +293,12 @@ def test_template_refuses_what_it_cannot_copy(extra):
         spec.actuator("m").target = "nowhere"
     with pytest.raises(ValueError, match="not supported|must drive|world body"):
         Template(spec)
+
+
+def test_the_floor_holds_every_start_obstacle_and_the_target():
+    from mjswarm.sim.model import FLOOR_MARGIN
+
+    assert build_model(load_scenario("paper")).geom_size[0, 0] == 100.0  # the arena's own
+    s = load_scenario("swarm1000")
+    far = max(abs(c) for p in s.robots.initial for c in p)
+    assert build_model(s).geom_size[0, 0] >= far + FLOOR_MARGIN
