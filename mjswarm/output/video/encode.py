@@ -82,13 +82,7 @@ def encode_video(
         with atomic_path(path) as tmp:
             frames = range(n_frames)
             _write(str(tmp), frames, make_frame, fps=fps, progress=progress, start=start)
-            if progress is not None:
-                progress(0.99, "checking the encoded file")
-            count = count_frames(str(tmp))
-            if count != n_frames:
-                raise RuntimeError(
-                    f"the encoded file holds {count} frames, {n_frames} were written"
-                )
+            _check_frames(str(tmp), n_frames, progress)
         if progress is not None:
             rate = n_frames / max(time.perf_counter() - start, 1e-9)
             progress(1.0, f"{n_frames} frames, {rate:.1f} frames/s")
@@ -142,19 +136,23 @@ def concat_segments(
             out = subprocess.run(cmd, capture_output=True, text=True)
             if out.returncode != 0:
                 raise RuntimeError(f"ffmpeg could not join the segments: {out.stderr.strip()}")
-            if progress is not None:
-                progress(0.99, "checking the encoded file")
-            count = count_frames(str(tmp))
-            if count != n_frames:
-                raise RuntimeError(
-                    f"the encoded file holds {count} frames, {n_frames} were written"
-                )
+            _check_frames(str(tmp), n_frames, progress)
         if progress is not None:
             rate = n_frames / max(time.perf_counter() - (start or time.perf_counter()), 1e-9)
             progress(1.0, f"{n_frames} frames, {rate:.1f} frames/s")
     except Exception as e:
         message = " ".join(str(e).split()) or type(e).__name__
         raise RuntimeError(f"could not write video {path!r}: {message}") from e
+
+
+def _check_frames(path: str, n_frames: int, progress: ProgressFn | None) -> None:
+    """Decode the file at ``path`` and refuse it unless it holds ``n_frames`` frames (a writer
+    can leave a short or empty file without raising)."""
+    if progress is not None:
+        progress(0.99, "checking the encoded file")
+    count = count_frames(path)
+    if count != n_frames:
+        raise RuntimeError(f"the encoded file holds {count} frames, {n_frames} were written")
 
 
 def _write(
