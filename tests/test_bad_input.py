@@ -63,6 +63,9 @@ def test_every_output_creates_missing_folders(tmp_path):
 
 def test_ctrl_c_exits_130_in_one_line_and_keeps_the_samples(tmp_path):
     env = {**os.environ, "MUJOCO_GL": "egl"}
+    # compile the callbacks first (a clean cache takes ~10 s), so the signal lands while stepping
+    warm = [sys.executable, "-m", "mjswarm", "run", "--set", "duration=0.1", "--quiet"]
+    subprocess.run(warm, cwd=tmp_path, env=env, capture_output=True, check=True, timeout=300)
     command = [sys.executable, "-m", "mjswarm", "run", "--set", "duration=5000", "--out", "o",
                "--quiet", "--json"]  # fmt: skip
     proc = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE,

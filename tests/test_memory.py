@@ -131,8 +131,8 @@ def test_cli_refuses_a_run_whose_recording_exceeds_memory_before_building(
     monkeypatch.setattr(study, "available_memory", lambda: 16 * 10**9)
     out = tmp_path / "out"
     rrd = tmp_path / "run.rrd"
-    code = main(["run", str(path), "--set", "duration=1000", "--quiet", "--out", str(out),
-                 "--rrd", str(rrd)])  # fmt: skip
+    code = main(["run", str(path), "--set", "duration=1000", "--record-every", "1", "--quiet",
+                 "--out", str(out), "--rrd", str(rrd)])  # fmt: skip
     err = capsys.readouterr().err.strip()
     assert code == 2, err
     assert err.count("\n") == 0 and "record_every = 1 keeps 1000001 samples of 100000" in err

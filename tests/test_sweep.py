@@ -498,7 +498,8 @@ def _count_rows(db: Path) -> int:
     "sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL], ids=lambda s: signal.Signals(s).name
 )
 def test_an_interrupted_sweep_resumes_to_every_run_exactly_once(tmp_path, sig):
-    text = SHORT.replace("duration = 1.0", "duration = 2.0").format(
+    # runs long enough (~0.5 s each) that the sweep cannot finish before the signal is handled
+    text = SHORT.replace("duration = 1.0", "duration = 10.0").format(
         top="", body='[axes]\n"controller.kind" = ["pid", "smc"]\n'
     ) + POSITIONS.format(count=12)
     path = write(tmp_path, text)
