@@ -15,6 +15,12 @@ import pytest
 SHORT = ["--set", "duration=0.5", "--quiet"]
 
 
+def default_sigint() -> None:
+    """In the child: Ctrl-C raises again even where this suite was started with SIGINT ignored
+    (a background job of a shell without job control ignores it, and children inherit that)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def mjswarm(tmp_path, *args, timeout=120):
     env = {**os.environ, "MUJOCO_GL": "egl"}
     return subprocess.run([sys.executable, "-m", "mjswarm", *args], cwd=tmp_path, env=env,
@@ -69,7 +75,8 @@ def test_ctrl_c_exits_130_in_one_line_and_keeps_the_samples(tmp_path):
     command = [sys.executable, "-m", "mjswarm", "run", "--set", "duration=5000", "--out", "o",
                "--quiet", "--json"]  # fmt: skip
     proc = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_sigint)  # fmt: skip
     try:
         time.sleep(4.0)  # start-up, then a few chunks of steps
         proc.send_signal(signal.SIGINT)

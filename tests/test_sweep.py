@@ -68,6 +68,12 @@ CLUSTER = dict(
 )
 
 
+def default_sigint() -> None:
+    """In the child: Ctrl-C raises again even where this suite was started with SIGINT ignored
+    (a background job of a shell without job control ignores it, and children inherit that)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def write(tmp_path: Path, text: str, name: str = "study.toml") -> Path:
     path = tmp_path / name
     path.write_text(text)
@@ -505,7 +511,13 @@ def test_an_interrupted_sweep_resumes_to_every_run_exactly_once(tmp_path, sig):
     path = write(tmp_path, text)
     db = tmp_path / "study.sqlite"
     command = [sys.executable, "-m", "mjswarm", "sweep", str(path), "--workers", "2", "--quiet"]
-    proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        command,
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        preexec_fn=default_sigint,
+    )
     try:
         deadline = time.monotonic() + 60
         while _count_rows(db) < 2 and proc.poll() is None and time.monotonic() < deadline:
