@@ -13,9 +13,11 @@ build:   model build (MjSpec add_*) + compile at N = 3, 100, 1000 robots, agains
 many:    paper-scenario runs/s: NumPy vs compiled, and compiled worlds on 1 and 2 threads.
 rerun: recording overhead, run with rerun recording / run without (paper scenario).
 video: frames/s of the paper's comparison grid (1280x720, 2x2 + plot strip, 20 s of video) with 1
-       and 2 worker processes and their ratio; one run's video with 3 and with 1000 robots
-       (a synthetic 1000-robot trajectory: the paper paths, offset); frames/s of one tracking
-       (follow) view at 640x480 and 1280x720 (EGL, software).
+       and 2 worker processes and their ratio, each the best of 3 trials taken in turn (1, 2,
+       1, 2, ...: this machine's speed drifts by tens of percent within a minute, and a
+       lone pair of trials can fall on either side of a drift); one run's video with 3 and
+       with 1000 robots (a synthetic 1000-robot trajectory: the paper paths, offset);
+       frames/s of one tracking (follow) view at 640x480 and 1280x720 (EGL, software).
 sweep: sweep throughput in runs/s with 1 and 2 worker processes, and the ratio.
 """
 
@@ -227,10 +229,17 @@ def bench_video(quick: bool) -> None:
             s = with_changes(load_scenario("paper"), [f"duration={duration}",
                              f"field.kind={field}", f"controller.kind={ctrl}"])  # fmt: skip
             grid.append((f"{field} / {ctrl}", run_scenario(s)))
-    rate = {w: bench_frames(grid, workers=w) for w in (1, 2)}
-    print(f"comparison grid 1280x720 (2x2 + strip, {duration:g} s at x4): 1 worker "
-          f"{rate[1]:.1f} frames/s, 2 workers {rate[2]:.1f} frames/s, ratio "
-          f"{rate[2] / rate[1]:.2f} (aim >= 1.7 on 2 cores)")  # fmt: skip
+    trials = {1: [], 2: []}
+    for _ in range(1 if quick else 3):
+        for w in (1, 2):
+            trials[w].append(bench_frames(grid, workers=w))
+    rate = {w: max(t) for w, t in trials.items()}
+    print(
+        f"comparison grid 1280x720 (2x2 + strip, {duration:g} s at x4), best of "
+        f"{len(trials[1])}: 1 worker {rate[1]:.1f} frames/s, 2 workers {rate[2]:.1f} "
+        f"frames/s, ratio {rate[2] / rate[1]:.2f} (aim >= 1.7 on 2 cores); trials "
+        + ", ".join(f"{w}: " + " ".join(f"{r:.1f}" for r in t) for w, t in trials.items())
+    )
     one = grid[0][1]
     swarm = _swarm_copy(one, 1000)
     few = bench_frames([(None, one)], workers=1, strip=False)

@@ -8,6 +8,7 @@ import os
 import re
 import stat
 import subprocess
+import sys
 
 import imageio_ffmpeg
 import numpy as np
@@ -636,3 +637,78 @@ def test_markers_are_discs_with_a_rim_drawn_in_order():
     assert tuple(img[10, 12]) == (0, 200, 0) and tuple(img[10, 16]) == (9, 9, 9)  # rim at r 4
     assert tuple(img[10, 8]) == (9, 9, 9)  # the later marker's rim covers the earlier disc
     assert tuple(img[10, 17]) == (0, 0, 0)  # outside
+
+
+class CrashingMaker:
+    """A frame maker whose process dies at frame ``at`` after a line on stderr (pickled by
+    reference: a worker imports this module through the caller's import path)."""
+
+    def __init__(self, inner, at: int):
+        self.inner, self.at = inner, at
+
+    def frame(self, k):
+        if k == self.at:
+            os.write(2, b"worker crashed, as a segfault would\n")
+            os._exit(7)
+        return self.inner.frame(k)
+
+    def close(self):
+        self.inner.close()
+
+
+@pytest.mark.render
+def test_a_worker_that_dies_is_named_with_its_last_words_and_leaves_no_file(run4, tmp_path):
+    maker = video.make_frames([(None, run4)], width=160, height=128, fps=10, camera="fixed",
+                              antialias=False, speed=1.0)  # fmt: skip
+    out = tmp_path / "v.mp4"
+    pattern = r"video worker 1 died \(exit code 7\): worker crashed, as a segfault would"
+    with pytest.raises(RuntimeError, match=pattern):
+        video.workers.encode_in_workers(CrashingMaker(maker, 35), str(out), n_frames=41,
+                                        fps=10, workers=2, progress=None)  # fmt: skip
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.render
+def test_a_script_without_a_main_guard_renders_on_two_workers(tmp_path):
+    """Workers are new interpreters that never import the calling script: a plain script
+    (no ``if __name__ == "__main__"``) gets its video, each worker encoding its own frames."""
+    script = tmp_path / "plain.py"
+    script.write_text(
+        "from mjswarm.output import video\n"
+        "from mjswarm.scenarios import load_scenario, with_changes\n"
+        "from mjswarm.studies.run import run_scenario\n"
+        "run = run_scenario(with_changes(load_scenario('paper'), ['duration=4.0']))\n"
+        f"video.render_video(run, {str(tmp_path / 'plain.mp4')!r}, width=160, height=128,\n"
+        "                   fps=10, workers=2)\n"
+        "print('rendered')\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         env=env, cwd=tmp_path, timeout=300)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.count("rendered") == 1  # the script ran once, in this process only
+    assert encode.count_frames(str(tmp_path / "plain.mp4")) == 41
+
+
+def test_the_writer_refuses_a_frame_side_off_the_macro_block(tmp_path):
+    writer = encode.open_writer(str(tmp_path / "odd.mp4"), 10)
+    with pytest.raises(ValueError, match=r"frame sides must be multiples of 16 pixels, got 90x64"):
+        writer.append_data(np.zeros((64, 90, 3), np.uint8))
+    writer.close()
+
+
+def test_the_writer_encodes_frames_that_decode_back_in_order(tmp_path):
+    """Each frame is copied into the writer's one RGB frame before encoding: frames written
+    one after the other from one reused buffer decode back to themselves (H.264 noise aside),
+    and the container holds one packet per frame."""
+    path = str(tmp_path / "ramp.mp4")
+    writer = encode.open_writer(path, 10)
+    buffer = np.zeros((64, 96, 3), np.uint8)
+    levels = [20 * k + 10 for k in range(12)]
+    for level in levels:
+        buffer[:] = level  # the same array each time, as GridFrames reuses its canvas
+        writer.append_data(buffer)
+    writer.close()
+    assert encode.count_frames(path) == len(levels)
+    means = [frame.mean() for frame in read_frames(path)]
+    np.testing.assert_allclose(means, levels, atol=3)

@@ -41,6 +41,7 @@ if TYPE_CHECKING:
     from mjswarm.studies.run import RunResult
 
 PATH_SUBSTEPS = 4  # trajectory samples per frame along the drawn paths
+CATCH_UP = 4096  # robot-frames of path segments drawn in one batch
 PATH_ALPHA = 0.8  # opacity of a path over the floor
 RIM_PX = 1.2  # [px] dark ring around a robot's disc
 OUTLINE_ALPHA = 0.9  # opacity of the outlines (regions, deploy circle, formation)
@@ -212,8 +213,9 @@ class FixedPanel:
         return out
 
     def _draw_paths_to(self, k: int) -> None:
-        """Draw the paths up to frame ``k`` into the canvas, one frame's ``PATH_SUBSTEPS``
-        samples at a time (the same batches whichever frames a process draws)."""
+        """Draw the paths up to frame ``k`` into the canvas, in the order frame, robot,
+        sample, whichever frames a process draws: up to ``CATCH_UP`` frames' segments at a
+        time (a worker that starts mid-video catches up in a few batches)."""
         if self.canvas is None:
             self.canvas = self.background.copy()
         if self._tinted is None:  # each palette colour blended over the background, once
@@ -222,26 +224,32 @@ class FixedPanel:
             n_tints = min(len(palette.ROBOTS), self.path_px.shape[1])
             self._tinted = np.stack([(bg + tint[c] + 0.5).astype(np.uint8).reshape(-1, 3)
                                      for c in range(n_tints)])  # fmt: skip
-        canvas = self.canvas.reshape(-1, 3)
-        free = ~self.protect.ravel()
-        width = self.background.shape[1]
+        n = self.path_px.shape[1]
         while self.drawn < k:
-            f = self.drawn + 1
-            n = self.path_px.shape[1]
-            if f == 0:
-                flat, robot = self.path_px[0], np.arange(n)  # the starts
-            else:
-                seg = self.path_px[(f - 1) * PATH_SUBSTEPS : f * PATH_SUBSTEPS + 1]
-                a = seg[:-1].transpose(1, 0, 2).reshape(-1, 2)  # robot by robot
-                b = seg[1:].transpose(1, 0, 2).reshape(-1, 2)
-                flat, owner = raster.segment_points(a, b, self.path_spacing)
-                robot = owner // PATH_SUBSTEPS
-            rows, cols, which = raster.pixel_index(flat, self.path_offsets, self.canvas.shape)
-            at = rows * width + cols
-            keep = free[at]
-            at, robot = at[keep], robot[which[keep]]
-            canvas[at] = self._tinted[robot % len(palette.ROBOTS), at]
-            self.drawn = f
+            first = self.drawn + 1
+            if first == 0:
+                self._paint(self.path_px[0], np.arange(n))  # the starts
+                self.drawn = 0
+                continue
+            last = min(k, first + max(1, CATCH_UP // n) - 1)
+            seg = self.path_px[(first - 1) * PATH_SUBSTEPS : last * PATH_SUBSTEPS + 1]
+            frames = last - first + 1
+            a = seg[:-1].reshape(frames, PATH_SUBSTEPS, n, 2).transpose(0, 2, 1, 3)
+            b = seg[1:].reshape(frames, PATH_SUBSTEPS, n, 2).transpose(0, 2, 1, 3)
+            flat, owner = raster.segment_points(a.reshape(-1, 2), b.reshape(-1, 2),
+                                                self.path_spacing)  # fmt: skip
+            self._paint(flat, owner // PATH_SUBSTEPS % n)
+            self.drawn = last
+
+    def _paint(self, points: np.ndarray, robot: np.ndarray) -> None:
+        """Stamp the path brush at ``points (P, 2)`` [px] in the tint of ``robot (P,)``, in
+        order (a later point covers an earlier one), except on protected pixels."""
+        canvas = self.canvas.reshape(-1, 3)
+        rows, cols, which = raster.pixel_index(points, self.path_offsets, self.canvas.shape)
+        at = rows * self.background.shape[1] + cols
+        keep = ~self.protect.ravel()[at]
+        at, robot = at[keep], robot[which[keep]]
+        canvas[at] = self._tinted[robot % len(palette.ROBOTS), at]
 
     def draw(self, out: np.ndarray, k: int) -> None:
         """Draw frame ``k`` into ``out`` ``(height, width, 3)``; past the run's end its last."""

@@ -225,10 +225,9 @@ def render_video(
         antialias: Multisample anti-aliasing of the tracking views (2-3x slower on llvmpipe).
         speed: Simulated seconds per video second (4: an 80 s run plays in 20 s).
         strip: The robot-target distance plot under the video, with a time cursor.
-        workers: Processes drawing and encoding frames (``None``: one per CPU; 1: this
-            process only). They are ``spawn`` processes, which import the calling script
-            again: a script calling this with ``workers != 1`` needs the
-            ``if __name__ == "__main__":`` guard (as for any ``multiprocessing`` use).
+        workers: Processes drawing and encoding frames, one core each (``None``: one per
+            CPU; 1: this process only). They are new interpreters that do not import the
+            calling script (:mod:`~.workers`).
 
     Returns:
         ``path`` as a string.
