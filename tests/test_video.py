@@ -712,3 +712,16 @@ def test_the_writer_encodes_frames_that_decode_back_in_order(tmp_path):
     assert encode.count_frames(path) == len(levels)
     means = [frame.mean() for frame in read_frames(path)]
     np.testing.assert_allclose(means, levels, atol=3)
+
+
+@pytest.mark.parametrize("n_frames, workers, lead", [(601, 2, 24), (41, 2, 24), (100, 3, 0),
+                                                     (17, 1, 24), (1000, 4, 24)])  # fmt: skip
+def test_frame_ranges_cover_every_frame_once_with_the_first_leading(n_frames, workers, lead):
+    ranges = video.workers.frame_ranges(n_frames, workers, lead=lead)
+    assert len(ranges) == workers and ranges[0].start == 0 and ranges[-1].stop == n_frames
+    assert all(a.stop == b.start for a, b in zip(ranges, ranges[1:], strict=False))  # in order
+    first, others = len(ranges[0]), [len(r) for r in ranges[1:]]
+    if others:
+        assert max(others) - min(others) <= 1
+        expected = min(lead, n_frames // (2 * workers))  # at most half a share ahead
+        assert abs(first - expected - (n_frames - expected) / workers) <= 1
