@@ -22,10 +22,19 @@ def available() -> bool:
     return True
 
 
-def jit(function):
-    """Mark ``function`` as callable from compiled code; it stays the same Python function."""
+def jit(function=None, *, inline: bool = False):
+    """Mark ``function`` as callable from compiled code; it stays the same Python function.
+
+    ``@jit(inline=True)`` has numba inline the function's body into its callers (numba IR
+    inlining) for a function that LLVM would not inline by itself, in an inner loop:
+    ``onboard._neighbour_gain``, a branch per field kind, runs once per robot pair, and as a
+    call it made the all-pairs step at 300 robots 30 % slower once a third kind was added."""
+    if function is None:
+        return functools.partial(jit, inline=inline)
     if not available():
         return function
     from numba.extending import register_jitable
 
+    if inline:
+        return register_jitable(inline="always")(function)
     return register_jitable(function)

@@ -225,7 +225,7 @@ def _point_gain(kind, code, d, p):
     return merheb2018.obstacle_gain(code, d, p)
 
 
-@jit
+@jit(inline=True)  # once per pair: a call here cost 30 % of the all-pairs step at N = 300
 def _neighbour_gain(code, d, inv, p):
     """``(g, dg)`` of the field ``code`` for a sensed neighbour at ``d = 1 / inv`` [m] > 0."""
     if code == elkilany2020.CODE:
