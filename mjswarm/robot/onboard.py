@@ -235,6 +235,17 @@ def _neighbour_gain(code, d, inv, p):
     return merheb2018.neighbour_gain(code, d, p)
 
 
+@jit(inline=True)
+def _pair_terms(code, rx, ry, qx, qy, d, p):
+    """``(vx, vy, dvx, dvy)`` of robot i's terms from a sensed neighbour j at ``r = (rx, ry)
+    = p_i - p_j``, ``d = |r|`` [m] > 0, with ``q = (qx, qy) = v_i - v_j`` [m/s]; j's terms
+    are their negatives (the gain is symmetric)."""
+    inv = 1.0 / d
+    g, dg = _neighbour_gain(code, d, inv, p)
+    radial = dg * (rx * qx + ry * qy) * inv
+    return g * rx, g * ry, g * qx + radial * rx, g * qy + radial * ry
+
+
 @jit
 def field(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out):
     """Every robot's reference velocity [m/s] and its derivative along the current velocities
@@ -269,12 +280,7 @@ def field(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out):
             d = math.sqrt(rx * rx + ry * ry)
             if d <= D_MIN or d > sensing:
                 continue
-            inv = 1.0 / d
-            qx, qy = vx - vel[j, 0], vy - vel[j, 1]
-            g, dg = _neighbour_gain(code, d, inv, p)
-            radial = dg * (rx * qx + ry * qy) * inv
-            ax, ay = g * rx, g * ry
-            bx, by = g * qx + radial * rx, g * qy + radial * ry
+            ax, ay, bx, by = _pair_terms(code, rx, ry, vx - vel[j, 0], vy - vel[j, 1], d, p)
             v0 += ax
             v1 += ay
             w0 += bx
@@ -353,12 +359,8 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
                         rx, ry = px - pos[j, 0], py - pos[j, 1]
                         d = math.sqrt(rx * rx + ry * ry)
                         if d > D_MIN and d <= sensing:
-                            inv = 1.0 / d
                             qx, qy = vx - vel[j, 0], vy - vel[j, 1]
-                            g, dg = _neighbour_gain(code, d, inv, p)
-                            radial = dg * (rx * qx + ry * qy) * inv
-                            a0, a1 = g * rx, g * ry
-                            b0, b1 = g * qx + radial * rx, g * qy + radial * ry
+                            a0, a1, b0, b1 = _pair_terms(code, rx, ry, qx, qy, d, p)
                             v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
                             out[j, 0] -= a0
                             out[j, 1] -= a1

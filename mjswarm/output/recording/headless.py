@@ -22,6 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from mjswarm.output.children import stop_process
 from mjswarm.output.recording.sinks import _rerun_executable
 
 PACKAGES = ("xvfb", "xauth", "mesa-vulkan-drivers", "libvulkan1")  # Debian package names
@@ -64,17 +65,6 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _stop(proc: subprocess.Popen | None) -> None:
-    if proc is None or proc.poll() is not None:
-        return
-    proc.terminate()
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
 
 
 class HeadlessViewer:
@@ -227,7 +217,7 @@ class HeadlessViewer:
 
     def close(self) -> None:
         """Stop the viewer and Xvfb (the processes started here, by id). Idempotent."""
-        _stop(self._viewer)
-        _stop(self._xvfb)
+        stop_process(self._viewer)
+        stop_process(self._xvfb)
         self._viewer = self._xvfb = None
         self._tmp.cleanup()

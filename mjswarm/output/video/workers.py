@@ -38,6 +38,7 @@ import tempfile
 import threading
 import time
 
+from mjswarm.output.children import stop_process
 from mjswarm.output.video import encode
 from mjswarm.output.video.encode import ProgressFn
 from mjswarm.output.video.gl import GLUnavailable
@@ -186,13 +187,7 @@ class _Board:
     def stop(self) -> None:
         """End and reap the helpers that are still running."""
         for p in self.procs.values():
-            if p.poll() is None:
-                p.terminate()
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+            stop_process(p)
             if p.stdout is not None:
                 p.stdout.close()
 
