@@ -243,7 +243,13 @@ class FixedPanel:
 
     def _paint(self, points: np.ndarray, robot: np.ndarray) -> None:
         """Stamp the path brush at ``points (P, 2)`` [px] in the tint of ``robot (P,)``, in
-        order (a later point covers an earlier one), except on protected pixels."""
+        order (a later point covers an earlier one), except on protected pixels. A point in the
+        same pixel as the one before it, of the same robot, is dropped: that stamp would change
+        nothing (a slow robot's samples share pixels; at 1000 robots most do)."""
+        pixel = np.floor(points).astype(np.int64)
+        again = np.zeros(len(points), bool)
+        again[1:] = (pixel[1:] == pixel[:-1]).all(axis=1) & (robot[1:] == robot[:-1])
+        points, robot = points[~again], robot[~again]
         canvas = self.canvas.reshape(-1, 3)
         rows, cols, which = raster.pixel_index(points, self.path_offsets, self.canvas.shape)
         at = rows * self.background.shape[1] + cols
