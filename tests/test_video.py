@@ -725,3 +725,43 @@ def test_frame_ranges_cover_every_frame_once_with_the_first_leading(n_frames, wo
         assert max(others) - min(others) <= 1
         expected = min(lead, n_frames // (2 * workers))  # at most half a share ahead
         assert abs(first - expected - (n_frames - expected) / workers) <= 1
+
+
+class ChattyMaker:
+    """A frame maker that prints on standard output at every frame, as a library might."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def frame(self, k):
+        print(f"frame {k} drawn")
+        os.write(1, b"progress of something else 0.5\n")
+        return self.inner.frame(k)
+
+    def close(self):
+        self.inner.close()
+
+
+@pytest.mark.render
+def test_output_of_the_drawing_code_does_not_disturb_the_workers_reports(run4, tmp_path):
+    maker = video.make_frames([(None, run4)], width=160, height=128, fps=10, camera="fixed",
+                              antialias=False, speed=1.0)  # fmt: skip
+    out = tmp_path / "v.mp4"
+    seen = []
+    video.workers.encode_in_workers(ChattyMaker(maker), str(out), n_frames=41, fps=10,
+                                    workers=2, progress=lambda f, note: seen.append(f))  # fmt: skip
+    assert encode.count_frames(str(out)) == 41
+    assert seen == sorted(seen) and seen[-1] == 1.0  # progress only from the reports
+
+
+@pytest.mark.render
+def test_a_worker_that_cannot_start_is_one_clear_error(run4, tmp_path, monkeypatch):
+    maker = video.make_frames([(None, run4)], width=160, height=128, fps=10, camera="fixed",
+                              antialias=False, speed=1.0)  # fmt: skip
+    missing = str(tmp_path / "no-python")
+    monkeypatch.setattr(sys, "executable", missing)
+    out = tmp_path / "v.mp4"
+    with pytest.raises(RuntimeError, match=r"could not start video worker 1 \(.*no-python\): "):
+        video.workers.encode_in_workers(maker, str(out), n_frames=41, fps=10, workers=2,
+                                        progress=None)  # fmt: skip
+    assert not out.exists()

@@ -19,8 +19,9 @@ do not import the caller's ``__main__`` (a script needs no ``if __name__ == "__m
 guard, and its imports do not delay every helper), and they start together: the frame maker
 is pickled once into a file that each reads, rather than piped to each in turn. A helper
 reports on its standard output, one line at a time: ``progress F``, then ``done``,
-``gl MESSAGE`` (no OpenGL context) or ``error MESSAGE``; its standard error goes to a file
-whose last line is quoted if it dies. The calling process takes these reports between its
+``gl MESSAGE`` (no OpenGL context) or ``error MESSAGE``, and nothing else writes there (the
+drawing code's own output goes to its standard error); its standard error goes to a file whose
+last line is quoted if it dies. The calling process takes these reports between its
 own frames, so a helper's failure stops the video at once.
 
 The worker's frames are those of one process: a maker sent to a worker starts from its bare
@@ -101,9 +102,14 @@ def encode_in_workers(
                 frames = ranges[w]
                 cmd = [sys.executable, "-c", WORKER, maker_path, str(frames.start),
                        str(frames.stop), segments[w], repr(float(fps))]  # fmt: skip
-                with open(logs[w], "wb") as log:
-                    p = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                         stderr=log, env=env, text=True)  # fmt: skip
+                try:
+                    with open(logs[w], "wb") as log:
+                        p = subprocess.Popen(cmd, stdin=subprocess.DEVNULL,
+                                             stdout=subprocess.PIPE, stderr=log, env=env,
+                                             text=True)  # fmt: skip
+                except OSError as e:
+                    raise RuntimeError(f"could not start video worker {w} ({sys.executable}): "
+                                       f"{e.strerror or e}") from e  # fmt: skip
                 board.procs[w] = p
                 threading.Thread(target=_forward, args=(p, w, board.queue), daemon=True).start()
 
@@ -168,7 +174,7 @@ class _Board:
             raise RuntimeError(f"video worker {w} failed: {payload}")
         elif kind == "done":
             self.update(w, 1.0, finished=True)
-        else:
+        elif kind == "progress":
             self.update(w, float(payload))
 
     def poll(self) -> None:
@@ -203,13 +209,17 @@ def _tail(log: str, n_chars: int = 300) -> str:
 
 
 def worker_main(argv: list[str]) -> int:
-    """A worker: ``MAKER_PICKLE START STOP SEGMENT FPS``; report lines on standard output."""
+    """A worker: ``MAKER_PICKLE START STOP SEGMENT FPS``; report lines on standard output,
+    which carries nothing else (whatever else writes there goes to standard error, the log)."""
     maker_path, first, stop, path, fps = argv
     frames = range(int(first), int(stop))
+    sys.stdout.flush()
+    reports = os.fdopen(os.dup(1), "w")
+    os.dup2(2, 1)  # file descriptor 1 (print, C libraries) is now the log
 
     def report(line: str) -> None:
-        sys.stdout.write(" ".join(line.split()) + "\n")
-        sys.stdout.flush()
+        reports.write(" ".join(line.split()) + "\n")
+        reports.flush()
 
     maker = None
     try:
