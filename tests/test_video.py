@@ -765,3 +765,19 @@ def test_a_worker_that_cannot_start_is_one_clear_error(run4, tmp_path, monkeypat
         video.workers.encode_in_workers(maker, str(out), n_frames=41, fps=10, workers=2,
                                         progress=None)  # fmt: skip
     assert not out.exists()
+
+
+def test_markers_drawn_by_linear_index_match_the_clipped_path(monkeypatch):
+    """Discs wholly inside a frame, or a tile of one (a strided view), take one linear index;
+    the result is the clipped path's, pixel for pixel, overlaps included."""
+    rng = np.random.default_rng(5)
+    pts = rng.uniform([8, 8], [152, 88], (300, 2))  # overlapping discs, all inside
+    fill = rng.integers(0, 255, (300, 3)).astype(np.uint8)
+    fast = np.zeros((112, 208, 3), np.uint8)
+    video.raster.stamp_markers(fast[6:102, 16:176], pts, fill, 3.5, 1.2, (9, 9, 9))
+    monkeypatch.setattr(video.raster, "_flat_pixels", lambda img: None)
+    slow = np.zeros_like(fast)
+    video.raster.stamp_markers(slow[6:102, 16:176], pts, fill, 3.5, 1.2, (9, 9, 9))
+    np.testing.assert_array_equal(fast, slow)
+    assert (fast[:6] == 0).all() and (fast[:, :16] == 0).all()  # nothing outside the tile
+    assert len(np.unique(fast.reshape(-1, 3), axis=0)) > 100

@@ -58,9 +58,40 @@ def stamp_markers(
         return
     offsets = disc_offsets(radius + rim)
     inside = (offsets**2).sum(axis=1) <= radius * radius + 1e-9  # (K,)
+    fill, rim_rgb = np.asarray(fill, np.uint8), np.asarray(rim_rgb, np.uint8)
+    flat = _flat_pixels(img)
+    base = np.floor(np.asarray(points, float)).astype(np.int64)  # (M, 2) column, row
+    reach = int(np.abs(offsets).max())
+    if flat is not None and _all_within(base, reach, img.shape):
+        # every disc whole in the frame (the usual case): one linear index, no clipping
+        pixels, row = flat
+        at = (base[:, 1] * row + base[:, 0])[:, None] + (offsets[:, 0] * row + offsets[:, 1])
+        colours = np.where(inside[None, :, None], fill[:, None, :], rim_rgb)  # (M, K, 3)
+        pixels[at.ravel()] = colours.reshape(-1, 3)
+        return
     rows, cols, which, k = pixel_index(points, offsets, img.shape, offset_index=True)
-    fill = np.asarray(fill, np.uint8)
-    img[rows, cols] = np.where(inside[k][:, None], fill[which], np.asarray(rim_rgb, np.uint8))
+    img[rows, cols] = np.where(inside[k][:, None], fill[which], rim_rgb)
+
+
+def _flat_pixels(img: np.ndarray) -> tuple[np.ndarray, int] | None:
+    """``(pixels (P, 3), row)``: ``img (H, W, 3)``, a frame or a tile of a larger one, as one
+    pixel axis (pixel ``(r, c)`` at ``r * row + c``), or None if its strides do not allow it."""
+    row_stride, pixel_stride, channel_stride = img.strides
+    if pixel_stride != 3 or channel_stride != 1 or row_stride % 3 or img.dtype != np.uint8:
+        return None
+    row = row_stride // 3
+    count = (img.shape[0] - 1) * row + img.shape[1]
+    return np.lib.stride_tricks.as_strided(img, (count, 3), (3, 1)), row
+
+
+def _all_within(base: np.ndarray, reach: int, shape) -> bool:
+    """Whether every pixel ``base (M, 2)`` (column, row) +- ``reach`` lies in ``shape``."""
+    return bool(
+        base[:, 0].min() >= reach
+        and base[:, 1].min() >= reach
+        and base[:, 0].max() < shape[1] - reach
+        and base[:, 1].max() < shape[0] - reach
+    )
 
 
 def stamp(img: np.ndarray, points: np.ndarray, colors: np.ndarray, offsets: np.ndarray) -> None:
