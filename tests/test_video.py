@@ -639,21 +639,32 @@ def test_markers_are_discs_with_a_rim_drawn_in_order():
     assert tuple(img[10, 17]) == (0, 0, 0)  # outside
 
 
-class CrashingMaker:
-    """A frame maker whose process dies at frame ``at`` after a line on stderr (pickled by
-    reference: a worker imports this module through the caller's import path)."""
+class HookedMaker:
+    """A frame maker that calls ``hook(k)`` before drawing frame ``k`` (pickled by reference:
+    a worker imports this module through the caller's import path)."""
 
-    def __init__(self, inner, at: int):
-        self.inner, self.at = inner, at
+    def __init__(self, inner, hook):
+        self.inner, self.hook = inner, hook
 
     def frame(self, k):
-        if k == self.at:
-            os.write(2, b"worker crashed, as a segfault would\n")
-            os._exit(7)
+        self.hook(k)
         return self.inner.frame(k)
 
     def close(self):
         self.inner.close()
+
+
+def crash_at_35(k):
+    """Die at frame 35 after a line on stderr, as a segfault would."""
+    if k == 35:
+        os.write(2, b"worker crashed, as a segfault would\n")
+        os._exit(7)
+
+
+def chatter(k):
+    """Print on standard output at every frame, as a library might."""
+    print(f"frame {k} drawn")
+    os.write(1, b"progress of something else 0.5\n")
 
 
 @pytest.mark.render
@@ -663,7 +674,7 @@ def test_a_worker_that_dies_is_named_with_its_last_words_and_leaves_no_file(run4
     out = tmp_path / "v.mp4"
     pattern = r"video worker 1 died \(exit code 7\): worker crashed, as a segfault would"
     with pytest.raises(RuntimeError, match=pattern):
-        video.workers.encode_in_workers(CrashingMaker(maker, 35), str(out), n_frames=41,
+        video.workers.encode_in_workers(HookedMaker(maker, crash_at_35), str(out), n_frames=41,
                                         fps=10, workers=2, progress=None)  # fmt: skip
     assert list(tmp_path.iterdir()) == []
 
@@ -727,28 +738,13 @@ def test_frame_ranges_cover_every_frame_once_with_the_first_leading(n_frames, wo
         assert abs(first - expected - (n_frames - expected) / workers) <= 1
 
 
-class ChattyMaker:
-    """A frame maker that prints on standard output at every frame, as a library might."""
-
-    def __init__(self, inner):
-        self.inner = inner
-
-    def frame(self, k):
-        print(f"frame {k} drawn")
-        os.write(1, b"progress of something else 0.5\n")
-        return self.inner.frame(k)
-
-    def close(self):
-        self.inner.close()
-
-
 @pytest.mark.render
 def test_output_of_the_drawing_code_does_not_disturb_the_workers_reports(run4, tmp_path):
     maker = video.make_frames([(None, run4)], width=160, height=128, fps=10, camera="fixed",
                               antialias=False, speed=1.0)  # fmt: skip
     out = tmp_path / "v.mp4"
     seen = []
-    video.workers.encode_in_workers(ChattyMaker(maker), str(out), n_frames=41, fps=10,
+    video.workers.encode_in_workers(HookedMaker(maker, chatter), str(out), n_frames=41, fps=10,
                                     workers=2, progress=lambda f, note: seen.append(f))  # fmt: skip
     assert encode.count_frames(str(out)) == 41
     assert seen == sorted(seen) and seen[-1] == 1.0  # progress only from the reports
