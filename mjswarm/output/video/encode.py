@@ -2,10 +2,10 @@
 
 Frames are encoded in this process and thread by PyAV (FFmpeg's libx264 through its library:
 yuv420p, frame sides multiples of 16 pixels, one encoder thread) into ``NAME.partial.mp4``
-beside the target (:func:`mjswarm.output.files.atomic_path`); the encoded file is decoded and
-its frames counted, and only then renamed onto ``path`` (a writer can leave a short file
-without raising). Any failure removes the temporary file and raises ``RuntimeError``; an
-existing file at ``path`` is left as it was.
+beside the target (:func:`mjswarm.output.files.atomic_path`); the encoded file's frames are
+counted from its container (:func:`count_frames`), and only then is it renamed onto ``path``
+(a writer can leave a short file without raising). Any failure removes the temporary file
+and raises ``RuntimeError``; an existing file at ``path`` is left as it was.
 """
 
 from __future__ import annotations
@@ -202,8 +202,8 @@ def concat_segments(
 
 
 def _check_frames(path: str, n_frames: int, progress: ProgressFn | None) -> None:
-    """Decode the file at ``path`` and refuse it unless it holds ``n_frames`` frames (a writer
-    can leave a short or empty file without raising)."""
+    """Refuse the file at ``path`` unless it holds ``n_frames`` frames (:func:`count_frames`;
+    a writer can leave a short or empty file without raising)."""
     if progress is not None:
         progress(0.99, "checking the encoded file")
     count = count_frames(path)

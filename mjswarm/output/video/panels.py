@@ -249,9 +249,9 @@ class FixedPanel:
         pixel = np.floor(points).astype(np.int64)
         again = np.zeros(len(points), bool)
         again[1:] = (pixel[1:] == pixel[:-1]).all(axis=1) & (robot[1:] == robot[:-1])
-        points, robot = points[~again], robot[~again]
+        pixel, robot = pixel[~again], robot[~again]
         canvas = self.canvas.reshape(-1, 3)
-        rows, cols, which = raster.pixel_index(points, self.path_offsets, self.canvas.shape)
+        rows, cols, which = raster.pixel_index(pixel, self.path_offsets, self.canvas.shape)
         at = rows * self.background.shape[1] + cols
         keep = ~self.protect.ravel()[at]
         at, robot = at[keep], robot[which[keep]]
