@@ -167,7 +167,7 @@ def _int(text: str) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    """Returns the exit status (130 / 143 when interrupted by SIGINT / SIGTERM)."""
+    """Returns the exit status (130 when interrupted by Ctrl-C or SIGTERM)."""
     from mjswarm.sweep.command import sweep_command
 
     keys = ("file", "db", "dry_run", "sample", "report", "by", "out", "json", "export",
@@ -436,7 +436,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command; every failure is one ``mjswarm: ...`` line on stderr and an exit
-    status: 2 for an error, 1 for a run that diverged, 130 for Ctrl-C and 143 for SIGTERM
+    status: 2 for an error, 1 for a run that diverged, 130 for Ctrl-C or SIGTERM
     (handled like Ctrl-C: :mod:`mjswarm.signals`)."""
     from mjswarm.signals import describe, exit_status, terminate_as_interrupt
 

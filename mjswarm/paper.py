@@ -18,8 +18,6 @@ never leaves a half-written file under its final name; finished runs are cached 
 
 from __future__ import annotations
 
-import functools
-import hashlib
 import json
 import math
 import os
@@ -33,12 +31,12 @@ from typing import Any
 import numpy as np
 
 from mjswarm import __version__
-from mjswarm.output.files import atomic_path, write_json, write_text, write_trajectory
+from mjswarm.output.cache import cached_runs
+from mjswarm.output.files import atomic_path, write_json, write_text
 from mjswarm.output.progress import Progress
 from mjswarm.scenarios import load_scenario
 from mjswarm.scenarios.config import Scenario, scenario_to_dict
-from mjswarm.sim.simulation import Trajectory
-from mjswarm.studies.run import RunResult, format_summary, offline_phases, run_many
+from mjswarm.studies.run import RunResult, format_summary
 
 TABLE_III = {  # the paper's Table III
     "gathering_end": (6.31, 8.86),
@@ -99,66 +97,6 @@ def paper_runs(opts: PaperOptions) -> dict[str, Scenario]:
     return runs
 
 
-def _key(scenario: Scenario) -> str:
-    text = json.dumps(scenario_to_dict(scenario), sort_keys=True, default=str)
-    return hashlib.sha256(f"{__version__}{text}".encode()).hexdigest()[:16]
-
-
-def cached_runs(scenarios: dict[str, Scenario], cache: Path, progress=None,
-                threads: int | None = None) -> dict[str, RunResult]:  # fmt: skip
-    """Run the named ``scenarios`` or load their cached trajectories (their phases are computed
-    offline, which equals the online tracker exactly: tests/studies/test_run.py). The runs not
-    cached run together on ``threads`` (default one per CPU) through :func:`run_many`, each
-    bit-identical to the world run alone; a cache entry that cannot be read (truncated, empty,
-    not of this scenario) is recomputed, saying so in one line."""
-    results, todo = {}, {}
-    for name, scenario in scenarios.items():
-        path = cache / f"{_key(scenario)}.npz"
-        loaded = _load_cached(scenario, path) if path.exists() else None
-        if loaded is not None:
-            results[name] = loaded
-        else:
-            todo[name] = scenario
-    threads = max(1, threads or os.cpu_count() or 1)
-    names = list(todo)
-    for start in range(0, len(names), threads):  # a batch at a time: what finished is cached
-        batch = names[start : start + threads]
-        share = None if progress is None else functools.partial(
-            _batch_progress, progress, start, len(batch), len(names))  # fmt: skip
-        done = run_many([todo[n] for n in batch], threads=len(batch), progress=share)
-        for name, result in zip(batch, done, strict=True):
-            if isinstance(result, Exception):
-                raise result
-            write_trajectory(result.trajectory, cache / f"{_key(todo[name])}.npz",
-                             wall_time=result.wall_time)  # fmt: skip
-            results[name] = result
-    return {name: results[name] for name in scenarios}
-
-
-def cached_run(scenario: Scenario, cache: Path, progress=None) -> RunResult:
-    """:func:`cached_runs` of one scenario."""
-    return cached_runs({"run": scenario}, cache, progress, threads=1)["run"]
-
-
-def _batch_progress(progress, start: int, size: int, total: int, fraction: float) -> None:
-    progress((start + fraction * size) / total)
-
-
-def _load_cached(scenario: Scenario, path: Path) -> RunResult | None:
-    """The cached run at ``path``, or ``None`` (said on stderr) if the entry is damaged."""
-    try:
-        traj, extra = Trajectory.load(str(path))
-        n = scenario.n_robots
-        if traj.pos.shape[1:] != (n, 2) or len(traj) < 1 or "wall_time" not in extra:
-            raise ValueError(f"not a trajectory of {n} robots")
-        return RunResult(scenario, traj, offline_phases(scenario, traj), extra["wall_time"])
-    except Exception as e:  # zipfile.BadZipFile, EOFError, KeyError, ValueError, OSError...
-        reason = " ".join(str(e).split()) or type(e).__name__
-        print(f"mjswarm: the cached run {path} is damaged ({type(e).__name__}: {reason}); "
-              "recomputing it", file=sys.stderr, flush=True)  # fmt: skip
-        return None
-
-
 class Stages:
     """Prints ``[k/n] stage: what`` lines with the time each stage took."""
 
@@ -207,7 +145,7 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
 
     stages.begin(f"{len(scenarios)} swarm runs")
     with Progress(f"      {len(scenarios)} runs", enabled=not opts.quiet) as progress:
-        results = cached_runs(scenarios, cache, progress)
+        results = cached_runs(scenarios, cache, progress, partials=out)
     stages.end()
 
     stages.begin("Figs. 4, 5, 6")

@@ -1,7 +1,8 @@
 """SIGTERM handled like Ctrl-C: :func:`terminate_as_interrupt` makes it raise
 :class:`Terminated` (a ``KeyboardInterrupt``) in the main thread, so every ``finally`` runs
 (temporary files and helper processes go), a run keeps its partial samples, and the command
-exits ``128 + signal`` (130 for Ctrl-C, 143 for SIGTERM) with one line."""
+exits 130 (``128 + SIGINT``, the shell's status of Ctrl-C) with one line for either, as the
+project's error contract says (2 an error, 1 a divergence, 130 an interruption)."""
 
 from __future__ import annotations
 
@@ -26,8 +27,8 @@ def describe(error: BaseException) -> str:
 
 
 def exit_status(error: BaseException) -> int:
-    """``128 + signal``: 130 for Ctrl-C, 143 for SIGTERM."""
-    return 128 + int(getattr(error, "signum", signal.SIGINT))
+    """130 for an interruption, Ctrl-C or SIGTERM (the message says which)."""
+    return 128 + int(signal.SIGINT)
 
 
 def _name(signum: int) -> str:

@@ -47,20 +47,45 @@ from mjswarm.sim.model import build_model, initial_data
 
 
 def _bare_us(model, steps):
-    """µs per step of a bare ``mj_step`` of ``model``, stepped in C (``nstep``), no callbacks."""
+    """CPU µs per step of a bare ``mj_step`` of ``model``, stepped in C (``nstep``), no
+    callbacks (CPU time of this one-threaded process: on a shared machine it varies less than
+    wall time)."""
     data = initial_data(model)
-    start = time.perf_counter()
+    start = time.process_time()
     mujoco.mj_step(model, data, nstep=steps)
-    return 1e6 * (time.perf_counter() - start) / steps
+    return 1e6 * (time.process_time() - start) / steps
+
+
+def _run_us(scenario, model, backend, steps):
+    """CPU µs per physics step of one full recorded run (:func:`_bare_us`'s clock)."""
+    from mjswarm.studies.run import make_simulation
+
+    sim = make_simulation(scenario, model=model, backend=backend)
+    start = time.process_time()
+    sim.run()
+    return 1e6 * (time.process_time() - start) / steps
+
+
+def _paired_us(scenario, model, backend, steps, trials):
+    """The best of ``trials`` bare steps and full runs, taken in turn (bare, run, bare, ...) so
+    that a drift of the machine's speed falls on both: ``(bare, run)`` [µs per step]."""
+    from mjswarm.studies.run import make_simulation
+
+    make_simulation(scenario, model=model, backend=backend)  # compile / load once
+    bare = run = np.inf
+    for _ in range(trials):
+        bare = min(bare, _bare_us(model, steps))
+        run = min(run, _run_us(scenario, model, backend, steps))
+    return bare, run
 
 
 def bench_step(quick: bool) -> None:
     from mjswarm.sim.engine import available
-    from mjswarm.studies.run import make_simulation
 
     backends = ("numpy", "numba") if available() else ("numpy",)
     print("full recorded run (every sample kept, contacts and divergence checked), paper field +")
-    print("PID, all pairs sensed; µs per physics step against a bare mj_step of the same model")
+    print("PID, all pairs sensed; CPU µs per physics step against a bare mj_step of the same")
+    print("model (best of 3, bare and run taken in turn)")
     head = "".join(f" {b + ' [us]':>12} {'ratio':>6}" for b in backends)
     print(f"{'N':>5} {'bare mj_step [us]':>18}{head}")
     for n in (3, 30, 300):
@@ -68,18 +93,12 @@ def bench_step(quick: bool) -> None:
         duration = steps * 0.001
         scenario = with_changes(layout(n, 1, seed=1), [f"duration={duration}"])
         model = build_model(scenario)
-        bare = min(_bare_us(model, steps) for _ in range(3))
-        row = f"{n:5d} {bare:18.2f}"
+        cells = []
         for backend in backends:
-            make_simulation(scenario, model=model, backend=backend)  # compile / load once
-            best = np.inf
-            for _ in range(1 if backend == "numpy" and n == 300 else 3):
-                sim = make_simulation(scenario, model=model, backend=backend)
-                start = time.perf_counter()
-                sim.run()
-                best = min(best, 1e6 * (time.perf_counter() - start) / steps)
-            row += f" {best:12.2f} {best / bare:6.1f}"
-        print(row)
+            trials = 1 if backend == "numpy" and n == 300 else 3
+            cells.append(_paired_us(scenario, model, backend, steps, trials))
+        bare = min(b for b, _ in cells)
+        print(f"{n:5d} {bare:18.2f}" + "".join(f" {r:12.2f} {r / bare:6.2f}" for _, r in cells))
     bench_step_range(quick)
     bench_step_imperfect(quick)
 
@@ -97,7 +116,6 @@ FIELD_ROWS = (
 def bench_step_range(quick: bool) -> None:
     """The compiled full run with a sensing range (cell grid) against a bare ``mj_step``."""
     from mjswarm.sim.engine import available
-    from mjswarm.studies.run import make_simulation
 
     if not available():
         return
@@ -113,15 +131,8 @@ def bench_step_range(quick: bool) -> None:
                 "robots.min_spacing=2.0", "target.position=[0.0, 0.0]", "obstacles=[]", *extra,
             ])  # fmt: skip
             model = build_model(scenario)
-            bare = min(_bare_us(model, steps) for _ in range(2))
-            make_simulation(scenario, model=model, backend="numba")  # compile / load once
-            best = np.inf
-            for _ in range(2):
-                sim = make_simulation(scenario, model=model, backend="numba")
-                start = time.perf_counter()
-                sim.run()
-                best = min(best, 1e6 * (time.perf_counter() - start) / steps)
-            print(f"{n:5d} {label:>16} {bare:18.2f} {best:11.2f} {best / bare:6.1f}")
+            bare, best = _paired_us(scenario, model, "numba", steps, 3)
+            print(f"{n:5d} {label:>16} {bare:18.2f} {best:11.2f} {best / bare:6.2f}")
 
 
 IMPERFECT = [  # every feature of the imperfect world on (docs/robustness.md)

@@ -1,4 +1,4 @@
-"""Ctrl-C and SIGTERM on ``run``, ``compare`` and ``paper``: one line, exit 130 / 143, the
+"""Ctrl-C and SIGTERM on ``run``, ``compare`` and ``paper``: one line, exit 130, the
 samples recorded so far kept (``run --out``), the finished runs cached (``paper``), and no
 temporary file or folder left behind.
 
@@ -105,7 +105,7 @@ def _progress(line: str) -> bool:
     )
 
 
-SIGNALS = [(signal.SIGINT, 130, "Ctrl-C"), (signal.SIGTERM, 143, "SIGTERM")]
+SIGNALS = [(signal.SIGINT, 130, "Ctrl-C"), (signal.SIGTERM, 130, "SIGTERM")]
 
 
 @pytest.mark.parametrize(("signum", "code", "name"), SIGNALS, ids=["SIGINT", "SIGTERM"])
@@ -136,7 +136,7 @@ def test_sigterm_while_rendering_removes_every_temporary_file(tmp_path):
                   env={"TMPDIR": str(scratch)})  # fmt: skip
     child.wait_for("video c.mp4")  # a progress line of the video: the helpers are drawing
     got, lines = child.stop(signal.SIGTERM)
-    assert got == 143
+    assert got == 130
     last_line(lines, "mjswarm: interrupted (SIGTERM)")
     assert list(scratch.iterdir()) == []
     assert sorted(p.name for p in tmp_path.iterdir()) == ["tmp"]  # no c.mp4, no partial
@@ -152,7 +152,7 @@ def test_sigterm_in_paper_keeps_the_finished_runs_cached(tmp_path):
 
     child.wait_until(lambda: bool(cached()))  # the first batch of runs is cached
     got, lines = child.stop(signal.SIGTERM)
-    assert got == 143
+    assert got == 130
     last_line(lines, "mjswarm: interrupted (SIGTERM)")
     assert len(cached()) >= 1
     assert not [p for p in (tmp_path / "P").rglob("*") if ".partial" in p.name]

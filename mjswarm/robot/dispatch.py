@@ -10,11 +10,12 @@ like any other code. So a kind from a plugin is dispatched exactly as a built-in
     controller_force(code, vx, vy, rx, ry, dx, dy, state, pending, i, dt, p) -> (ux, uy)
 
 An unknown code contributes nothing (the engine refuses a world whose kinds it did not compile).
-:func:`specialise` also binds the all-pairs loop as ``pairs_all(code, ...)``: one copy of the
-loop's source per kind with its code a constant, so that LLVM drops the other kinds' branches
-and each kind's pair loop holds its own kernels only (with every kind's kernels in one loop, a
-bigger kernel slowed every other kind's all-pairs loop by 40 %). The cell grid's walk stays one
-loop for all kinds: a copy per kind cost 7 s of compile, for a few percent.
+:func:`specialise` also binds the pair loops (all pairs, ``pairs_all``, and the cell grid's
+walk, ``pairs_grid``) as ``NAME(code, ...)``: one copy of the loop's source per kind with its
+code a constant, so that LLVM drops the other kinds' branches and each kind's pair loop holds
+its own kernels only (with every kind's kernels in one loop, a bigger kernel slowed every other
+kind's all-pairs loop by 40 % and the grid's by 13 %). The controller's dispatch is inlined into
+the per-robot loop (as a call it passed the state arrays per robot: +5 % at 3 robots).
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ def source(fields: tuple[kinds.Kind, ...], controllers: tuple[kinds.Kind, ...]) 
         "    return 0.0, 0.0",
         "",
         "",
-        "@jit",
+        "@jit(inline=True)",
         "def controller_force(code, vx, vy, rx, ry, dx, dy, state, pending, i, dt, p):",
     ]
     for k in controllers:

@@ -148,6 +148,18 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
                                 v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
                         k = int(o_next[k])
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v0, v1, w0, w1
+    dispatch.pairs_grid(code, pos, vel, sensing, p, out, ud, imp)
+
+
+@jit  # one copy per kind: dispatch.specialise
+def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
+    """Add every sensed pair's terms to ``out`` (N, 4) through the robots' grid that
+    :func:`field_grid` has just built (its pair walk)."""
+    n, noisy = pos.shape[0], imp.size > 0
+    at, n_buckets = int(ud[OFF_GRID]), int(ud[BUCKETS])
+    head = ud[at : at + n_buckets]
+    next_ = ud[at + n_buckets : at + n_buckets + n]
+    cells = ud[at + n_buckets + n : at + n_buckets + 3 * n].reshape((n, 2))
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
         v0, v1, w0, w1 = out[i, 0], out[i, 1], out[i, 2], out[i, 3]
@@ -172,3 +184,6 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
                             out[j, 3] -= b1
                     j = int(next_[j])
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v0, v1, w0, w1
+
+
+dispatch.specialise("pairs_grid", pairs_grid)

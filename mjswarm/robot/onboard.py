@@ -301,12 +301,13 @@ def step(ud, t, pos, vel, ctrl):
     """One control call at time ``t`` [s]: commit the state if ``t`` is new, then compute every
     robot's force into ``ctrl`` (2N,) and the world's memory. Returns whether ``t`` was new."""
     n, s_rows = int(ud[N]), int(ud[S_ROWS])
-    size = 2 * s_rows * n
-    state = ud[int(ud[OFF_STATE]) : int(ud[OFF_STATE]) + size].reshape((s_rows, n, 2))
-    pending = ud[int(ud[OFF_PENDING]) : int(ud[OFF_PENDING]) + size].reshape((s_rows, n, 2))
+    size, at_state, at_pending = 2 * s_rows * n, int(ud[OFF_STATE]), int(ud[OFF_PENDING])
+    state = ud[at_state : at_state + size].reshape((s_rows, n, 2))
+    pending = ud[at_pending : at_pending + size].reshape((s_rows, n, 2))
     new = t != ud[STATE_TIME]
-    if new:
-        state[:] = pending
+    if new:  # a loop: numba's slice assignment compiles its error message (4 s of compile)
+        for k in range(size):
+            ud[at_state + k] = ud[at_pending + k]
         ud[STATE_TIME] = t
     m = int(ud[M])
     obstacles = ud[int(ud[OFF_OBST]) : int(ud[OFF_OBST]) + 2 * m].reshape((m, 2))

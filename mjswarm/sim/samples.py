@@ -157,14 +157,17 @@ def contact_onsets(m, rows, dt: float, touching: set, events: list, *, after_ste
     """Record the onset of every contact pair (robot-robot or robot-obstacle) in ``events`` as
     ``(time, geom1 name, geom2 name)``; the time is when the step that found it ends
     (``t + dt``; ``t`` for the final sample of ``mj_forward``). Returns the pairs touching now."""
-    for t, ncon, geoms in zip(rows["t"], rows["ncon"], rows["geoms"], strict=True):
-        if ncon == 0:
+    count, last = len(rows["ncon"]), -1
+    for r in np.flatnonzero(rows["ncon"]):  # only the rows with contacts (most have none)
+        if r != last + 1:  # a row without contacts came between: nothing is touching
             touching = set()
-            continue
-        pairs = [(int(min(a, b)), int(max(a, b))) for a, b in geoms[: min(ncon, CONTACTS)]]
+        last, ncon, t = r, rows["ncon"][r], rows["t"][r]
+        pairs = [
+            (int(min(a, b)), int(max(a, b))) for a, b in rows["geoms"][r, : min(ncon, CONTACTS)]
+        ]
         when = float(t + dt) if after_step else float(t)
         for pair in dict.fromkeys(pairs):  # MuJoCo's order, each pair once
             if pair not in touching:
                 events.append((when, m.geom(pair[0]).name, m.geom(pair[1]).name))
         touching = set(pairs)
-    return touching
+    return touching if last == count - 1 else set()

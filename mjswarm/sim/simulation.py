@@ -243,6 +243,7 @@ class Simulation:
         self.compiled = isinstance(self.law, robot_law.Law)
         self.data = initial_data(model)
         self.world = self._world()
+        self.stop_requested = False  # set from another thread: the run stops after its chunk
 
     def _world(self):
         args = (self.law, self.data, self.n_robots, self.dt)
@@ -293,6 +294,8 @@ class Simulation:
                 self._flush(traj)
             if self.progress is not None:
                 self.progress(done / self.n_steps)
+            if self.stop_requested and done < self.n_steps:  # an interruption elsewhere
+                raise KeyboardInterrupt("stopped: another thread was interrupted")
         self.world.record_all()
         mujoco.mj_forward(m, d)  # reference and force at the final sample
         self._consume(traj, after_step=False)

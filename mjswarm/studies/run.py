@@ -395,6 +395,9 @@ def run_all(sims: Sequence[Simulation], *, threads: int = 2, job: Callable | Non
 
     Raises:
         ConfigError: ``threads`` < 1.
+        KeyboardInterrupt: Ctrl-C or SIGTERM; every world stops after its chunk and the
+            exception's ``outcomes`` holds, per world, its result, the
+            :class:`~mjswarm.sim.trajectory.Trajectory` recorded until it stopped, or ``None``.
     """
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise ConfigError(f"threads must be an integer >= 1, got {threads!r}")
@@ -409,11 +412,38 @@ def run_all(sims: Sequence[Simulation], *, threads: int = 2, job: Callable | Non
 
     job = run if job is None else job
     if threads == 1 or len(sims) < 2:
-        return [job(sim) for sim in sims]
+        done: list = []
+        try:
+            for sim in sims:
+                done.append(job(sim))
+        except KeyboardInterrupt as e:
+            e.outcomes = [*done, getattr(e, "partial", None), *[None] * (len(sims) - len(done) - 1)]
+            raise
+        return done
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(min(threads, len(sims))) as pool:  # the C callbacks are shared
-        return list(pool.map(job, sims))
+        futures = [pool.submit(job, sim) for sim in sims]
+        try:
+            return [f.result() for f in futures]
+        except KeyboardInterrupt as e:  # Ctrl-C / SIGTERM in this thread: stop every world
+            for sim in sims:
+                sim.stop_requested = True
+            e.outcomes = [_outcome(f) for f in futures]
+            raise
+
+
+def _outcome(future):
+    """A stopped world's outcome: its result, the partial samples of its interruption, or
+    ``None`` (never started)."""
+    if future.cancel():
+        return None
+    try:
+        return future.result()
+    except KeyboardInterrupt as e:
+        return getattr(e, "partial", None)
+    except Exception as e:  # noqa: BLE001 - said by the world's own result
+        return e
 
 
 def run_many(

@@ -7,13 +7,14 @@ import signal
 import sys
 from pathlib import Path
 
+from mjswarm import signals
 from mjswarm.sweep import default_db_path, format_dry_run, load_sweep, report_sweep, run_sweep
 
 
 def sweep_command(*, file, db, dry_run, sample, report, by, out, json, export, workers, scheduler,
                   retry_failed, quiet) -> int:  # fmt: skip
     """Run, dry-run or report the sweep ``file``; returns the exit status (1 when runs failed,
-    130 / 143 when interrupted by SIGINT / SIGTERM, the finished runs kept in the database)."""
+    130 when interrupted by Ctrl-C or SIGTERM, the finished runs kept in the database)."""
     if workers is not None and scheduler:
         raise ValueError("--workers is for local processes: give --workers or --scheduler")
     if export is not None and not export.strip():
@@ -36,7 +37,7 @@ def sweep_command(*, file, db, dry_run, sample, report, by, out, json, export, w
             f"in {db_path}: run the same command again to resume",
             file=sys.stderr,
         )
-        return 128 + signum
+        return signals.exit_status(e)
     print(stats.describe(sweep.name, db_path))
     hint = stats.failure_hint()
     if hint:

@@ -146,12 +146,59 @@ def test_the_probe_accepts_a_rerun_proxy(proxy):
     assert peers.grpc_answers("127.0.0.1", proxy[0], 5.0) is None
 
 
-def test_a_wrong_scheme_loses_no_run(tmp_path, proxy):
-    url = f"rerun+https://127.0.0.1:{proxy[0]}/proxy"  # TLS to a cleartext proxy
+@pytest.mark.parametrize("scheme", ["rerun+https", "rerun"])  # rerun:// is rerun+https://
+def test_a_wrong_scheme_is_refused_before_the_run(tmp_path, proxy, scheme):
+    url = f"{scheme}://127.0.0.1:{proxy[0]}/proxy"  # TLS to a cleartext proxy
     result = mjswarm(tmp_path, "run", *SHORT, "--connect", url, "--out", "o")
     assert result.returncode == 2
-    one_error(result, "recording not fully delivered", url)
-    assert_run_saved(tmp_path / "o")
+    one_error(result, f"no rerun viewer at {url}", "TLS handshake failed")
+    assert not (tmp_path / "o").exists() or not list((tmp_path / "o").iterdir())
+
+
+def test_a_silent_tls_peer_is_refused_within_the_timeout(tmp_path, silent_listener):
+    """``rerun+https``: the TLS handshake itself has to finish in time (a listener that
+    accepts and never speaks hung the recording's flush for good)."""
+    why = peers.grpc_answers("127.0.0.1", silent_listener, 0.5, tls=True)
+    assert why is not None and "did not complete a TLS handshake" in why
+    url = f"rerun+https://127.0.0.1:{silent_listener}/proxy"
+    result = mjswarm(tmp_path, "run", "--set", "duration=2", "--connect", url, timeout=120)
+    assert result.returncode == 2
+    one_error(result, f"no rerun viewer at {url}", "TLS handshake")
+
+
+def test_a_tls_peer_with_an_untrusted_certificate_is_refused():
+    """A TLS server whose certificate no trusted authority signed (self-signed, in
+    ``tests/output/data``, valid until 2126) is refused by name, never streamed to."""
+    import ssl
+
+    data = Path(__file__).parent / "data"
+    key, cert = data / "untrusted-key.pem", data / "untrusted-cert.pem"
+    context = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    context.load_cert_chain(cert, key)
+    server = socket.create_server(("127.0.0.1", 0))
+    stop = threading.Event()
+
+    def serve():
+        server.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                conn = server.accept()[0]
+            except TimeoutError:
+                continue
+            try:
+                context.wrap_socket(conn, server_side=True).close()
+            except (ssl.SSLError, OSError):
+                conn.close()
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        why = peers.grpc_answers("127.0.0.1", server.getsockname()[1], 5.0, tls=True)
+    finally:
+        stop.set()
+        thread.join()
+        server.close()
+    assert why is not None and "certificate was refused" in why
 
 
 def test_a_viewer_closed_mid_run_loses_no_run(tmp_path, proxy):

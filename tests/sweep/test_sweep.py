@@ -528,7 +528,7 @@ def test_an_interrupted_sweep_resumes_to_every_run_exactly_once(tmp_path, sig):
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    expected = {signal.SIGTERM: 143, signal.SIGINT: 130, signal.SIGKILL: -9}[sig]
+    expected = {signal.SIGTERM: 130, signal.SIGINT: 130, signal.SIGKILL: -9}[sig]
     assert proc.returncode == expected, err.decode()
     if sig != signal.SIGKILL:
         assert b"sweep interrupted" in err and b"run the same command again to resume" in err

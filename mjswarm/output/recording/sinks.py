@@ -102,7 +102,7 @@ def _check_url(url: str) -> tuple[str, str, int]:
     except ValueError:
         raise ValueError(f"bad rerun URL {url!r}: the port is not a number") from None
     if port is None:
-        port = 443 if scheme == "rerun+https" else VIEWER_PORT
+        port = VIEWER_PORT if scheme == "rerun+http" else 443  # rerun:// is rerun+https://
     return url, parts.hostname or "127.0.0.1", port
 
 
@@ -141,9 +141,8 @@ def _start_viewer() -> str:
 
 
 def _viewer_urls(connect: str | None, viewer: bool) -> list[str]:
-    """The gRPC URLs to stream to: ``connect`` (checked to answer gRPC: cleartext
-    ``rerun+http`` peers are probed, TLS ones checked to listen) and a local viewer (this
-    user's, reused, or spawned) if ``viewer``."""
+    """The gRPC URLs to stream to: ``connect`` (checked to answer gRPC, over TLS for
+    ``rerun+https`` and ``rerun``) and a local viewer (this user's, reused, or spawned) if ``viewer``."""
     urls: list[str] = []
     if connect is not None:
         url, host, port = _check_url(connect)
@@ -152,7 +151,8 @@ def _viewer_urls(connect: str | None, viewer: bool) -> list[str]:
                 f"nothing is listening at {url}: start a viewer (`rerun`) or a proxy "
                 f"(`rerun --serve-grpc`) there first"
             )
-        why = grpc_answers(host, port, CONNECT_TIMEOUT) if url.startswith("rerun+http:") else None
+        tls = not url.startswith("rerun+http:")  # rerun:// is an alias of rerun+https://
+        why = grpc_answers(host, port, CONNECT_TIMEOUT, tls=tls)
         if why is not None:
             raise RuntimeError(
                 f"no rerun viewer at {url}: {why}; start a viewer (`rerun`) or a proxy "

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from mjswarm.paper import _key, cached_run
+from mjswarm.output.cache import cached_run, key
 from mjswarm.scenarios import load_scenario
 
 
@@ -20,7 +20,7 @@ def short():
 @pytest.mark.parametrize("damage", ["truncated", "empty", "garbage", "other-scenario"])
 def test_a_damaged_entry_is_recomputed_in_one_line(tmp_path, short, damage, capsys):
     first = cached_run(short, tmp_path)
-    entry = tmp_path / f"{_key(short)}.npz"
+    entry = tmp_path / f"{key(short)}.npz"
     data = entry.read_bytes()
     if damage == "truncated":
         entry.write_bytes(data[: len(data) // 2])
@@ -30,9 +30,9 @@ def test_a_damaged_entry_is_recomputed_in_one_line(tmp_path, short, damage, caps
         entry.write_bytes(b"not a zip file at all")
     else:  # a valid file of 12 robots where 3 are expected
         other = load_scenario("swarm12", ["duration=0.1", "timestep=0.01"])
-        (tmp_path / f"{_key(other)}.npz").unlink(missing_ok=True)
+        (tmp_path / f"{key(other)}.npz").unlink(missing_ok=True)
         cached_run(other, tmp_path)
-        entry.write_bytes((tmp_path / f"{_key(other)}.npz").read_bytes())
+        entry.write_bytes((tmp_path / f"{key(other)}.npz").read_bytes())
     capsys.readouterr()
     again = cached_run(short, tmp_path)
     err = capsys.readouterr().err.strip().splitlines()
