@@ -1,15 +1,18 @@
-"""A damaged ``paper`` cache entry (truncated, empty, another scenario's) is recomputed, saying
-so in one line, never a ``BadZipFile`` / ``EOFError`` traceback."""
+"""The runs' cache of ``paper``: a damaged entry (truncated, empty, another scenario's) is
+recomputed, saying so in one line, never a ``BadZipFile`` / ``EOFError`` traceback; an
+interrupted batch keeps what it has."""
 
 import os
+import signal
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from mjswarm.output.cache import cached_run, key
+from mjswarm.output.cache import cached_run, cached_runs, key
 from mjswarm.scenarios import load_scenario
+from mjswarm.sim.trajectory import Trajectory
 
 
 @pytest.fixture(scope="module")
@@ -60,3 +63,27 @@ def test_the_paper_command_recomputes_a_truncated_entry(tmp_path):
     damaged = [x for x in again.stderr.splitlines() if "is damaged" in x]
     assert len(damaged) == 2 and all(x.endswith("recomputing it") for x in damaged)
     assert (tmp_path / "P" / "report.md").is_file()
+
+
+def test_an_interrupted_batch_keeps_the_samples_of_its_runs(tmp_path):
+    """Ctrl-C (a real SIGINT, which Linux gives the main thread, waiting for the batch) while
+    two worlds step on two threads: both stop after their chunk, and each one's samples so far
+    are written to ``NAME_partial.npz``, named by the exception's ``saved``."""
+    runs = {f"{c}": load_scenario("paper", ["duration=200", f"controller.kind={c}"])
+            for c in ("pid", "smc")}  # fmt: skip
+    sent = []
+
+    def progress(fraction):  # called from the worlds' threads
+        if fraction > 0.2 and not sent:
+            sent.append(fraction)
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt) as info:
+        cached_runs(runs, tmp_path / "cache", progress, threads=2, partials=tmp_path)
+    saved = sorted(info.value.saved.split(", "))
+    assert saved == [str(tmp_path / "pid_partial.npz"), str(tmp_path / "smc_partial.npz")]
+    for path in saved:
+        traj, _ = Trajectory.load(path)
+        assert 1 < len(traj) < 200_001 and np.isfinite(traj.pos).all()
+        assert traj.t[-1] < 200.0  # stopped before the end
+    assert not list((tmp_path / "cache").glob("*.npz"))  # nothing finished, nothing cached
