@@ -72,6 +72,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         camera=args.camera,
         strip=_strip_choice(args),
         video_workers=args.workers,
+        trail=args.trail,
+        edges=args.edges,
         rerun=not args.no_rerun,
         quiet=args.quiet,
     )
@@ -203,9 +205,27 @@ def _add_video_view_args(p: argparse.ArgumentParser, *, old_workers: bool = Fals
                    "run plays in 20 s)")  # fmt: skip
     p.add_argument("--workers", type=_int, metavar="N",
                    help="processes drawing the video's frames (default: one per CPU)")  # fmt: skip
+    p.add_argument("--trail", type=_trail, metavar="SECONDS",
+                   help="the video's trails: the last SECONDS of each path, fading (0: none, "
+                   "'full': whole paths; default whole paths below 13 robots, 10 s above)")  # fmt: skip
+    p.add_argument(
+        "--edges",
+        action="store_true",
+        help="the video draws the proximity edges, coloured by their error",
+    )
     if old_workers:
         p.add_argument("--video-workers", dest="workers", type=_int, action=_OldSpelling,
                        use="--workers", help=argparse.SUPPRESS)  # fmt: skip
+
+
+def _trail(text: str) -> float:
+    """An argparse type: ``--trail`` seconds >= 0 or ``full``."""
+    from mjswarm.output.video.trails import check_trail
+
+    try:
+        return check_trail(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e).replace("trail must", "must")) from None
 
 
 def _positive_int(text: str) -> int:

@@ -31,6 +31,7 @@ REGION = (200, 50, 50, 110)  # obstacles' repulsive regions (RGBA, translucent)
 REFERENCE = (150, 150, 150)  # reference lines: desired distances, v_ref
 FORMATION = (120, 120, 120)  # the desired formation's outline
 GRID = (70, 70, 70)  # the metre grid under the arena
+FLOOR = (236, 238, 242)  # the videos' plain floor
 FAMILY_NAMES = ("blue", "orange", "green", "purple", "cyan", "pink", "olive", "brown")  # ROBOTS
 # Phases (mjswarm.analysis.phases.PHASE_NAMES order), five distinct hues: gathering, formation
 # travel, obstacle avoidance (the obstacles' red), deployment (the target's gold), deployed.

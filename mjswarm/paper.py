@@ -77,6 +77,8 @@ class PaperOptions:
     camera: str = "fixed"  # the video's view (mjswarm.output.video.CAMERAS)
     strip: bool | tuple[str, ...] = True  # the strip under the video: True = automatic
     video_workers: int | None = None  # processes drawing the frames, None: one per CPU
+    trail: float | None = None  # [s] the video's trails (None: automatic; inf: whole paths)
+    edges: bool = False  # the video draws the proximity edges
     rerun: bool = True
     quiet: bool = False
 
@@ -189,10 +191,12 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
     scenarios = paper_runs(opts)  # every scenario and video option checked before any work
     if opts.video:
         from mjswarm.output.video import check_options, check_speed, check_workers, frame_count
+        from mjswarm.output.video.trails import check_trail
 
         check_options(opts.video_width, opts.video_height, opts.fps, opts.camera)
         check_speed(opts.speed)
         check_workers(opts.video_workers)
+        check_trail(opts.trail)
         frame_count(max(s.duration for s in scenarios.values()), opts.fps, opts.speed)
     out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -274,6 +278,7 @@ def _video_stage(opts: PaperOptions, results: dict[str, RunResult], stages, out:
                 grid, str(out / "comparison.mp4"), width=opts.video_width,
                 height=opts.video_height, fps=opts.fps, progress=progress, speed=opts.speed,
                 camera=opts.camera, strip=opts.strip, workers=opts.video_workers,
+                trail=opts.trail, edges=opts.edges,
             )  # fmt: skip
         stages.end()
     else:
@@ -486,6 +491,10 @@ def _command(opts: PaperOptions) -> str:
         parts.append(f"--speed {opts.speed:g}")
     if opts.video and opts.camera != PaperOptions.camera:
         parts.append(f"--camera {opts.camera}")
+    if opts.video and opts.trail is not None:
+        parts.append(f"--trail {'full' if opts.trail == float('inf') else f'{opts.trail:g}'}")
+    if opts.video and opts.edges:
+        parts.append("--edges")
     if opts.video and not opts.strip:
         parts.append("--no-strip")
     elif opts.video and isinstance(opts.strip, tuple):

@@ -38,6 +38,8 @@ class RunOutputs:
     camera: str = "fixed"  # the video's view
     speed: float = DEFAULT_SPEED  # [s/s] simulated seconds per video second
     workers: int | None = None  # processes drawing the video, None: one per CPU
+    trail: float | None = None  # [s] the video's trails (None: automatic; inf: whole paths)
+    edges: bool = False  # the video draws the proximity edges
     backend: str | None = None  # "numba", "numpy" or None (the default)
     record_every: int | None = None  # None: every step unless the recording passes 500 MB
     json: bool = False  # summaries as JSON on stdout
@@ -108,10 +110,12 @@ def run_with_outputs(base: Scenario, opts: RunOutputs, *, compare: str | None = 
         record_every = max(default_record_every(scenario) for _, scenario in runs)
     if opts.video:  # the options alone decide: checked first
         from mjswarm.output.video import check_options, check_speed, check_workers, frame_count
+        from mjswarm.output.video.trails import check_trail
 
         check_options(1280, 720, 30, opts.camera)
         check_speed(opts.speed)
         check_workers(opts.workers)
+        check_trail(opts.trail)
         frame_count(max(s.duration for _, s in runs), 30, opts.speed)
     for _, scenario in runs:  # before any output is opened or model built
         check_memory(scenario, record_every)
@@ -252,7 +256,8 @@ def failure_summary(scenario: Scenario, partial, error: str) -> dict:
 def _run_video(opts: RunOutputs, results) -> None:
     from mjswarm.output.video import render_comparison, render_video
 
-    kw = dict(speed=opts.speed, camera=opts.camera, workers=opts.workers)
+    kw = dict(speed=opts.speed, camera=opts.camera, workers=opts.workers, trail=opts.trail,
+              edges=opts.edges)  # fmt: skip
     with Progress(f"video {opts.video}", enabled=not opts.quiet) as progress:
         if len(results) == 1:
             render_video(results[0][1], opts.video, progress=progress, **kw)
@@ -284,6 +289,8 @@ class CompareVideo:
     strip: bool | tuple[str, ...] = True  # the strip under the grid: True = automatic
     antialias: bool = False  # multisampling of the tracking views
     workers: int | None = None  # processes drawing the frames, None: one per CPU
+    trail: float | None = None  # [s] trails (None: automatic; inf: whole paths)
+    edges: bool = False  # draw the proximity edges
     quiet: bool = False
 
 
@@ -312,6 +319,7 @@ def compare_runs(scenario: str, runs: str, overrides: list[str], video: CompareV
     check_options(v.width, v.height, v.fps, v.camera)
     check_speed(v.speed)
     check_workers(v.workers)
+    check_trail(v.trail)
     path = check_path(v.out)
     from mjswarm.output.video.strip import parse_strip
 
@@ -341,6 +349,8 @@ def compare_runs(scenario: str, runs: str, overrides: list[str], video: CompareV
             speed=v.speed,
             strip=bar,
             workers=v.workers,
+            trail=v.trail,
+            edges=v.edges,
         )
     print(f"wrote {path}", file=sys.stderr)
     return path

@@ -68,6 +68,16 @@ def configure(
         normalise_lighting(model)
 
 
+def plain_floor(model, rgb=None) -> None:
+    """Give the replay ``model``'s floor one plain colour (``palette.FLOOR``) instead of the
+    arena's checkerboard, which in a video reads as a transparency pattern."""
+    from mjswarm import palette
+
+    floor = model.geom("floor").id
+    model.geom_matid[floor] = -1
+    model.geom_rgba[floor] = palette.rgba(palette.FLOOR if rgb is None else rgb)
+
+
 def normalise_lighting(model) -> None:
     """Scale the replay model's lights so that an up-facing surface is lit by at most 1.
 

@@ -35,7 +35,10 @@ import numpy as np
 from mjswarm import palette
 from mjswarm.output.video import gl, raster
 from mjswarm.output.video.camera import Views, camera_views, project_top, sample_positions
+from mjswarm.output.video.legend import ScaleBar, error_key_patch, paste
 from mjswarm.output.video.scene import Decorations, Overlay, Scene, formation_polylines
+from mjswarm.output.video.style import SWARM_ROBOTS, RobotStyle
+from mjswarm.output.video.trails import FadingTrails, resolve_trail
 
 if TYPE_CHECKING:
     from mjswarm.studies.run import RunResult
@@ -45,6 +48,7 @@ CATCH_UP = 4096  # robot-frames of path segments drawn in one batch
 PATH_ALPHA = 0.8  # opacity of a path over the floor
 RIM_PX = 1.2  # [px] dark ring around a robot's disc
 OUTLINE_ALPHA = 0.9  # opacity of the outlines (regions, deploy circle, formation)
+MIN_POST_PX = 2.0  # [px] smallest radius of an obstacle post (drawn at its true size above)
 
 
 SMALL_SWARM = 30  # robots; larger swarms get smaller discs (down to MIN_MARKER_PX)
@@ -86,6 +90,7 @@ def render_background(scenario, views: Views, width: int, height: int) -> np.nda
     model = build_model(bare)
     floor = model.geom("floor").id  # wider than any view of the whole swarm (the frame is 16:9)
     model.geom_size[floor, :2] = max(model.geom_size[floor, 0], 2 * floor_half_size(scenario))
+    gl.plain_floor(model)
     for g in range(model.ngeom):
         if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, model.geom_bodyid[g]).startswith(
             "robot"
@@ -129,7 +134,8 @@ class FixedPanel:
     """
 
     def __init__(self, result, times, views: Views, *, width: int, height: int,
-                 label: str | None, speed: float, swatch=None, background=None):  # fmt: skip
+                 label: str | None, speed: float, swatch=None, background=None,
+                 trail: float | None = None, style: RobotStyle | None = None):  # fmt: skip
         from mjswarm.analysis.phases import PHASE_NAMES, phase_at
 
         s, tr = result.scenario, result.trajectory
@@ -149,11 +155,19 @@ class FixedPanel:
         self.path_px = px(np.append(dense, self.times[-1])).astype(np.float32)  # (S, N, 2)
 
         scale = height / (2.0 * views.half_height[0])  # [px/m]
+        self.scale = scale
         self.radius = max(marker_px(height, s.n_robots), s.plant.radius * scale)
-        self.fill = palette.robot_rgbs(s.n_robots)
-        path_width = max(2, round(height / 160))
+        self.style = RobotStyle.of(s) if style is None else style
+        self.fill = self.style.identity
+        path_width = max(2, round(height / 160)) if s.n_robots < SWARM_ROBOTS else 2
         self.path_offsets = raster.square_offsets(path_width)
         self.path_spacing = path_width / 2  # [px] between brush stamps
+        self.edge_offsets = raster.square_offsets(max(1, round(height / 400)))
+        self.trails = None
+        if trail is not None and trail > 0:
+            self.trails = FadingTrails(trail, tr.t, px, self.style.trail_rgb, width=path_width,
+                                       alpha=PATH_ALPHA)  # fmt: skip
+        self.no_paths = trail is not None and trail <= 0
 
         bg = render_background(s, views, width, height) if background is None else background
         self.background = self._decorate(bg.copy(), views, scale, tr.pos[-1])
@@ -167,6 +181,8 @@ class FixedPanel:
         x, y, w, h = overlay.draw(self.background, head, corner="tl", big=bool(self.label),
                                   swatch=self.swatch)  # fmt: skip
         self.protect[y : y + h, x : x + w] = True
+        for x, y, w, h in self._keys(scale):
+            self.protect[y : y + h, x : x + w] = True
         self.canvas = self.background.copy()
         longest = max(PHASE_NAMES, key=len)
         self.template = status_line(888.8, longest, speed)
@@ -188,7 +204,7 @@ class FixedPanel:
             d.ellipse([cx - r, cy - r, cx + r, cy + r], outline=(*rgb[:3], round(255 * alpha)),
                       width=line)  # fmt: skip
 
-        for ob in s.obstacles:
+        for ob in s.obstacles:  # the region's disc is in the model (the background)
             circle(ob.position, s.field.d_lim_obstacle, palette.OBSTACLE, OUTLINE_ALPHA)
         _, *shape = formation_polylines(s, final_pos)
         circle(s.target.position, s.target.deploy_distance, palette.TARGET, OUTLINE_ALPHA)
@@ -199,18 +215,31 @@ class FixedPanel:
         out = Image.alpha_composite(Image.fromarray(img).convert("RGBA"), layer)
         return np.array(out.convert("RGB"))
 
+    def _keys(self, scale: float) -> list[tuple[int, int, int, int]]:
+        """The scale bar (bottom right) and, when robots show their lattice error, its colour
+        key (top right), drawn into the background; their boxes ``(x, y, w, h)`` [px]."""
+        boxes = [ScaleBar(self.width, self.height).draw(self.background, scale)]
+        if self.style.by_error:
+            size = max(10, round(self.height / 40))
+            boxes.append(paste(self.background, error_key_patch(size), "tr"))
+        return boxes
+
     def _static_markers(self, views, scale):
         """``(points (M, 2) [px], rgb, offsets)`` of the obstacle posts and the target."""
         s, w, h = self.scenario, self.width, self.height
         r = marker_px(h)
         out = []
-        for ob in s.obstacles:
+        for ob in s.obstacles:  # the post at its true size, at least MIN_POST_PX
             pt = project_top(views, 0, np.asarray([ob.position], float), w, h)
             out.append((pt, np.array(palette.OBSTACLE, np.uint8),
-                        raster.disc_offsets(max(r, ob.radius * scale))))  # fmt: skip
+                        raster.disc_offsets(max(MIN_POST_PX, ob.radius * scale))))  # fmt: skip
         pt = project_top(views, 0, np.asarray([s.target.position], float), w, h)
         out.append((pt, np.array(palette.TARGET, np.uint8), raster.disc_offsets(r + 1)))
         return out
+
+    def _path_rgb(self) -> np.ndarray:
+        """The paths' colours: the robots' own (cycling) or the swarm's one trail colour."""
+        return palette.ROBOTS if not self.style.by_error else self.style.trail_rgb[:1]
 
     def _draw_paths_to(self, k: int) -> None:
         """Draw the paths up to frame ``k`` into the canvas, in the order frame, robot,
@@ -220,8 +249,8 @@ class FixedPanel:
             self.canvas = self.background.copy()
         if self._tinted is None:  # each palette colour blended over the background, once
             bg = self.background.astype(np.float32) * (1 - PATH_ALPHA)
-            tint = palette.ROBOTS.astype(np.float32) * PATH_ALPHA
-            n_tints = min(len(palette.ROBOTS), self.path_px.shape[1])
+            tint = self._path_rgb().astype(np.float32) * PATH_ALPHA
+            n_tints = min(len(tint), self.path_px.shape[1])
             self._tinted = np.stack([(bg + tint[c] + 0.5).astype(np.uint8).reshape(-1, 3)
                                      for c in range(n_tints)])  # fmt: skip
         n = self.path_px.shape[1]
@@ -255,17 +284,28 @@ class FixedPanel:
         at = rows * self.background.shape[1] + cols
         keep = ~self.protect.ravel()[at]
         at, robot = at[keep], robot[which[keep]]
-        canvas[at] = self._tinted[robot % len(palette.ROBOTS), at]
+        canvas[at] = self._tinted[robot % len(self._tinted), at]
 
     def draw(self, out: np.ndarray, k: int) -> None:
         """Draw frame ``k`` into ``out`` ``(height, width, 3)``; past the run's end its last."""
         k = min(k, self.n_frames - 1)
-        self._draw_paths_to(k)
-        np.copyto(out, self.canvas)
-        for pts, rgb, offsets in self.markers:
-            raster.stamp(out, pts, rgb, offsets)
         pts = self.robot_px[k]
-        raster.stamp_markers(out, pts, self.fill, self.radius, RIM_PX, raster.BACKGROUND)
+        t = float(self.times[k])
+        if self.trails is not None or self.no_paths:
+            np.copyto(out, self.background)
+            if self.trails is not None:
+                self.trails.draw(out, self.background, self.protect, t, pts)
+        else:
+            self._draw_paths_to(k)
+            np.copyto(out, self.canvas)
+        look = self.style.frame(t, pts, self.scale)
+        if len(look.edges):
+            a, b = pts[look.edges[:, 0]], pts[look.edges[:, 1]]
+            flat, owner = raster.segment_points(a, b, 1.0)
+            raster.stamp(out, flat, look.edge_rgb[owner], self.edge_offsets)
+        for marker_pts, rgb, offsets in self.markers:
+            raster.stamp(out, marker_pts, rgb, offsets)
+        raster.stamp_markers(out, pts, look.fill, self.radius, RIM_PX, look.rim)
         if self._overlay is None:
             self._overlay = Overlay(self.height)
         line = status_line(float(self.times[k]), self.phase[k], self.speed)
@@ -330,6 +370,8 @@ class _RunFrames:
         label: str | None,
         antialias: bool,
         speed: float = 1.0,
+        trail: float | None = None,
+        edges: bool = False,
     ):
         import mujoco
 
@@ -353,9 +395,14 @@ class _RunFrames:
             scenario=s,
             all_pos=tr.pos[:: max(1, len(tr.t) // 2000)],
         )
-        self.decorations = Decorations(s, tr.t, tr.pos, height=height)
+        self.style = RobotStyle.of(s, edges=edges)
+        self.decorations = Decorations(s, tr.t, tr.pos, height=height, style=self.style,
+                                       trail=resolve_trail(trail, s.n_robots))  # fmt: skip
+        self.scale_bar = ScaleBar(width, height)
+        self.key = error_key_patch(max(10, round(height / 40))) if self.style.by_error else None
 
         model = build_model(s)
+        gl.plain_floor(model)
         gl.configure(model, width, height, fovy=self.views.fovy, antialias=antialias)
         self.model = model
         self.data = mujoco.MjData(model)
@@ -404,6 +451,9 @@ class _RunFrames:
         mpp = v.meters_per_pixel(k, self.height)
         self.decorations.draw(Scene(r.scene), self.times[k], self.pos[k], mpp)
         img = r.render()
+        self.scale_bar.draw(img, 1.0 / mpp)  # at the look-at point in the perspective view
+        if self.key is not None:
+            paste(img, self.key, "tr")
         lines = overlay_lines(self.scenario, float(self.times[k]), self.phase[k], self.speed)
         if self.label:
             self.overlay.draw(img, [self.label], corner="tl", big=True)

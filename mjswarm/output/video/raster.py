@@ -53,7 +53,8 @@ def stamp_markers(
     img: np.ndarray, points: np.ndarray, fill: np.ndarray, radius: float, rim: float, rim_rgb
 ) -> None:
     """Discs of ``radius`` [px] in the colours ``fill (M, 3)`` ringed by ``rim`` pixels of
-    ``rim_rgb``, at ``points (M, 2)``: one assignment for all, marker by marker."""
+    ``rim_rgb`` (one ``(3,)`` or one per marker ``(M, 3)``), at ``points (M, 2)``: one
+    assignment for all, marker by marker."""
     if len(points) == 0:
         return
     offsets = disc_offsets(radius + rim)
@@ -66,11 +67,13 @@ def stamp_markers(
         # every disc whole in the frame (the usual case): one linear index, no clipping
         pixels, row = flat
         at = (base[:, 1] * row + base[:, 0])[:, None] + (offsets[:, 0] * row + offsets[:, 1])
-        colours = np.where(inside[None, :, None], fill[:, None, :], rim_rgb)  # (M, K, 3)
+        ring = rim_rgb[:, None, :] if rim_rgb.ndim == 2 else rim_rgb
+        colours = np.where(inside[None, :, None], fill[:, None, :], ring)  # (M, K, 3)
         pixels[at.ravel()] = colours.reshape(-1, 3)
         return
     rows, cols, which, k = pixel_index(points, offsets, img.shape, offset_index=True)
-    img[rows, cols] = np.where(inside[k][:, None], fill[which], rim_rgb)
+    ring = rim_rgb[which] if rim_rgb.ndim == 2 else rim_rgb
+    img[rows, cols] = np.where(inside[k][:, None], fill[which], ring)
 
 
 def _flat_pixels(img: np.ndarray) -> tuple[np.ndarray, int] | None:

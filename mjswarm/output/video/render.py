@@ -41,6 +41,8 @@ from mjswarm.output.video.encode import ProgressFn, check_path
 from mjswarm.output.video.panels import FixedPanel, FollowPanel
 from mjswarm.output.video.raster import BACKGROUND
 from mjswarm.output.video.strip import Strip, parse_strip, strip_height
+from mjswarm.output.video.style import RobotStyle
+from mjswarm.output.video.trails import check_trail, resolve_trail
 from mjswarm.output.video.workers import encode_in_workers, resolve_workers
 
 if TYPE_CHECKING:
@@ -106,6 +108,8 @@ def make_frames(
     antialias: bool,
     speed: float = 1.0,
     strip: bool | Sequence[str] = False,
+    trail: float | None = None,
+    edges: bool = False,
 ) -> GridFrames:
     """The frame maker of ``runs`` (1 = a single video, 2-4 = a comparison grid); the fixed
     view's backgrounds are rendered here (this process's OpenGL backend), the tracking views'
@@ -129,12 +133,14 @@ def make_frames(
         for k, ((label, result), (_, _, w, h)) in enumerate(zip(runs, tiles, strict=True)):
             swatch = palette.run_rgb(k) if labelled else None
             panels.append(FixedPanel(result, times, views, width=w, height=h, label=label,
-                                     speed=speed, swatch=swatch))  # fmt: skip
+                                     speed=speed, swatch=swatch,
+                                     trail=resolve_trail(trail, result.scenario.n_robots),
+                                     style=RobotStyle.of(result.scenario, edges=edges)))  # fmt: skip
     else:
         for (label, result), (_, _, w, h) in zip(runs, tiles, strict=True):
             panels.append(FollowPanel(
                 result, times, width=w, height=h, fps=fps / speed, camera=camera,
-                label=label, antialias=antialias, speed=speed,
+                label=label, antialias=antialias, speed=speed, trail=trail, edges=edges,
             ))  # fmt: skip
     bar = Strip(runs, width, height - grid_height, duration, quantities) if strip else None
     return GridFrames(panels, tiles, times, width=width, height=height, strip=bar)
@@ -171,6 +177,8 @@ def render_runs(
     speed: float = 1.0,
     strip: bool | Sequence[str] = False,
     workers: int | None = 1,
+    trail: float | None = None,
+    edges: bool = False,
 ) -> None:
     """Render ``runs`` (1 = a single video, 2-4 = a comparison grid) into ``path`` (options
     checked by the caller).
@@ -180,7 +188,8 @@ def render_runs(
         RuntimeError: Encoding failed.
     """
     maker = make_frames(runs, width=width, height=height, fps=fps, camera=camera,
-                        antialias=antialias, speed=speed, strip=strip)  # fmt: skip
+                        antialias=antialias, speed=speed, strip=strip, trail=trail,
+                        edges=edges)  # fmt: skip
     try:
         encode_frames(maker, path, fps=fps, progress=progress, workers=workers)
     finally:
@@ -195,12 +204,14 @@ def _strip(strip) -> bool | tuple[str, ...]:
     return bool(strip)
 
 
-def _options(width, height, fps, camera, progress, antialias, speed, strip, workers) -> dict:
+def _options(width, height, fps, camera, progress, antialias, speed, strip, workers,
+             trail=None, edges=False) -> dict:  # fmt: skip
     """The checked keyword arguments of :func:`render_runs` (a ValueError names a bad one)."""
     check_options(width, height, fps, camera)
     return dict(width=width, height=height, fps=fps, camera=camera, progress=progress,
                 antialias=bool(antialias), speed=check_speed(speed), strip=_strip(strip),
-                workers=check_workers(workers))  # fmt: skip
+                workers=check_workers(workers), trail=check_trail(trail),
+                edges=bool(edges))  # fmt: skip
 
 
 def render_video(
@@ -217,6 +228,8 @@ def render_video(
     speed: float = 1.0,
     strip: bool | Sequence[str] = False,
     workers: int | None = None,
+    trail: float | str | None = None,
+    edges: bool = False,
 ) -> str:
     """Render one run into an mp4 (H.264).
 
@@ -237,6 +250,10 @@ def render_video(
         workers: Processes drawing and encoding frames, one core each (``None``: one per
             CPU; 1: this process only). They are new interpreters that do not import the
             calling script (:mod:`~.workers`).
+        trail: Path trails [s]: the last ``trail`` seconds, fading (0: none; ``"full"`` or
+            ``inf``: whole paths; ``None``: whole paths below 13 robots, 10 s from there on;
+            :mod:`~.trails`).
+        edges: Draw the proximity edges coloured by their error (:mod:`~.style`).
 
     Returns:
         ``path`` as a string.
@@ -247,7 +264,8 @@ def render_video(
             OpenGL backend works.
     """
     path = check_path(path)
-    options = _options(width, height, fps, camera, progress, antialias, speed, strip, workers)
+    options = _options(width, height, fps, camera, progress, antialias, speed, strip, workers,
+                       trail, edges)  # fmt: skip
     gl.render_with_fallback(render_runs, [(label, result)], path, options)
     return path
 
@@ -265,6 +283,8 @@ def render_comparison(
     speed: float = 1.0,
     strip: bool | Sequence[str] = True,
     workers: int | None = None,
+    trail: float | str | None = None,
+    edges: bool = False,
 ) -> str:
     """Render 2 to 4 labelled runs side by side (1 x 2) or in a 2 x 2 grid into one mp4, with
     the plot strip under them unless ``strip=False``.
@@ -286,7 +306,8 @@ def render_comparison(
     for k, item in enumerate(runs):
         if not (isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str)):
             raise ValueError(f"runs[{k}] must be a (label, RunResult) pair, got {item!r:.80}")
-    options = _options(width, height, fps, camera, progress, antialias, speed, strip, workers)
+    options = _options(width, height, fps, camera, progress, antialias, speed, strip, workers,
+                       trail, edges)  # fmt: skip
     bar = options["strip"]
     n_q = len(bar) if isinstance(bar, tuple) else 1
     grid_layout(len(runs), width, height - (strip_height(height, n_q) if bar else 0))

@@ -117,10 +117,15 @@ class Decorations:
         height: Tile height [px]; line widths and disc sizes scale with it.
     """
 
-    def __init__(self, scenario, t: np.ndarray, pos: np.ndarray, *, height: int):
+    def __init__(self, scenario, t: np.ndarray, pos: np.ndarray, *, height: int, style=None,
+                 trail: float | None = TRAIL_SECONDS):  # fmt: skip
+        from mjswarm.output.video.style import RobotStyle
+
         self.t, self.pos, self.height = t, pos, height
         self.plant_radius = scenario.plant.radius
-        self.colors = [palette.rgba(palette.robot_rgb(i)) for i in range(scenario.n_robots)]
+        self.style = RobotStyle.of(scenario) if style is None else style
+        self.trail = trail  # [s]; None: the whole path so far
+        self.trail_colors = [palette.rgba(c) for c in self.style.trail_rgb]
         circle, *shape = formation_polylines(scenario, pos[-1])
         region = palette.rgba(palette.REGION)
         self.outlines = [  # (polyline, rgba, z [m])
@@ -137,18 +142,23 @@ class Decorations:
         pixel at the look-at point."""
         for poly, rgba, z in self.outlines:
             scn.polyline(poly, 2.0, rgba, z)
-        ages = np.linspace(0.0, TRAIL_SECONDS, TRAIL_SEGMENTS + 1)
-        trail_t = t - ages
-        keep = trail_t >= self.t[0] - 1e-9
-        trail = sample_positions(self.t, self.pos, trail_t[keep])  # (K, N, 2)
-        width = max(2.0, round(self.height / 160))  # [px]
-        for i, rgba in enumerate(self.colors):
-            for j in range(len(trail) - 1):
-                alpha = TRAIL_ALPHA * (1.0 - (j + 0.5) / TRAIL_SEGMENTS)
-                scn.segment(trail[j, i], trail[j + 1, i], width, (*rgba[:3], alpha), 0.01)
+        look = self.style.frame(t, pos)
+        for (i, j), rgb in zip(look.edges, look.edge_rgb, strict=True):
+            scn.segment(pos[i], pos[j], 1.5, palette.rgba(rgb), 0.011)
+        length = t - self.t[0] if self.trail is None else self.trail
+        if length > 0:
+            ages = np.linspace(0.0, length, TRAIL_SEGMENTS + 1)
+            trail_t = t - ages
+            keep = trail_t >= self.t[0] - 1e-9
+            trail = sample_positions(self.t, self.pos, trail_t[keep])  # (K, N, 2)
+            width = max(2.0, round(self.height / 160))  # [px]
+            for i, rgba in enumerate(self.trail_colors):
+                for j in range(len(trail) - 1):
+                    alpha = TRAIL_ALPHA * (1.0 - (j + 0.5) / TRAIL_SEGMENTS)
+                    scn.segment(trail[j, i], trail[j + 1, i], width, (*rgba[:3], alpha), 0.01)
         radius = max(max(4.0, self.height / 80) * mpp, 1.5 * self.plant_radius)
-        for i, rgba in enumerate(self.colors):
-            scn.disc(pos[i], radius, rgba, 0.012)
+        for i, rgb in enumerate(look.fill):
+            scn.disc(pos[i], radius, palette.rgba(rgb), 0.012)
 
 
 def _load_font(size: int):
