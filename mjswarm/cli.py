@@ -207,7 +207,7 @@ def _add_video_view_args(p: argparse.ArgumentParser, *, old_workers: bool = Fals
                    help="processes drawing the video's frames (default: one per CPU)")  # fmt: skip
     p.add_argument("--trail", type=_trail, metavar="SECONDS",
                    help="the video's trails: the last SECONDS of each path, fading (0: none, "
-                   "'full': whole paths; default whole paths below 13 robots, 10 s above)")  # fmt: skip
+                   "'full': whole paths; default: whole paths below 13 robots, else 10 s)")  # fmt: skip
     p.add_argument(
         "--edges",
         action="store_true",

@@ -312,6 +312,7 @@ def compare_runs(scenario: str, runs: str, overrides: list[str], video: CompareV
         render_comparison,
         strip_height,
     )
+    from mjswarm.output.video.trails import check_trail
     from mjswarm.studies.run import run_scenario
 
     pairs = parse_runs(runs)

@@ -132,10 +132,11 @@ def make_frames(
         views = fixed_view(items, len(times), aspect=w / h)
         for k, ((label, result), (_, _, w, h)) in enumerate(zip(runs, tiles, strict=True)):
             swatch = palette.run_rgb(k) if labelled else None
+            s = result.scenario
             panels.append(FixedPanel(result, times, views, width=w, height=h, label=label,
                                      speed=speed, swatch=swatch,
-                                     trail=resolve_trail(trail, result.scenario.n_robots),
-                                     style=RobotStyle.of(result.scenario, edges=edges)))  # fmt: skip
+                                     trail=resolve_trail(trail, s.n_robots),
+                                     style=RobotStyle.of(s, edges=edges)))  # fmt: skip
     else:
         for (label, result), (_, _, w, h) in zip(runs, tiles, strict=True):
             panels.append(FollowPanel(
