@@ -193,6 +193,12 @@ class _OldSpelling(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
+TRAIL_HELP = (
+    "the video's trails: the last SECONDS of each path, fading (0: none, 'full': whole paths; "
+    "default: whole paths below 13 robots, else 10 s)"
+)
+
+
 def _add_video_view_args(p: argparse.ArgumentParser, *, old_workers: bool = False) -> None:
     """``--camera`` (checked by the video package: one line naming the allowed values), the
     playback ``--speed`` and ``--workers``, the number of rendering processes (``old_workers``:
@@ -205,9 +211,7 @@ def _add_video_view_args(p: argparse.ArgumentParser, *, old_workers: bool = Fals
                    "run plays in 20 s)")  # fmt: skip
     p.add_argument("--workers", type=_int, metavar="N",
                    help="processes drawing the video's frames (default: one per CPU)")  # fmt: skip
-    p.add_argument("--trail", type=_trail, metavar="SECONDS",
-                   help="the video's trails: the last SECONDS of each path, fading (0: none, "
-                   "'full': whole paths; default: whole paths below 13 robots, else 10 s)")  # fmt: skip
+    p.add_argument("--trail", type=_trail, metavar="SECONDS", help=TRAIL_HELP)
     p.add_argument(
         "--edges",
         action="store_true",
