@@ -30,13 +30,18 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_steps(args: argparse.Namespace) -> int:
+    from mjswarm.output.progress import Progress
     from mjswarm.studies.steps import NOTES, format_tables, json_rows, study
 
-    rows = study(duration=args.duration, timestep=args.timestep, keep=args.out is not None)
+    with Progress("steps: Tables I and II", announce=True) as progress:
+        rows = study(duration=args.duration, timestep=args.timestep, keep=args.out is not None,
+                     progress=progress)  # fmt: skip
     if args.out:
         from mjswarm.output.figures import write_step_figures
 
-        for path in write_step_figures(rows, args.out):
+        with Progress("steps: figures", announce=True) as progress:
+            paths = write_step_figures(rows, args.out, progress=progress)
+        for path in paths:
             print(f"wrote {path}", file=sys.stderr)
     if args.json:
         print(json.dumps(json_rows(rows), indent=1, allow_nan=False))

@@ -196,13 +196,19 @@ def snapshot(
     )
 
 
-def over_time(pos: ArrayLike, d: float, **kwargs) -> dict[str, NDArray]:
+def over_time(pos: ArrayLike, d: float, *, progress=None, **kwargs) -> dict[str, NDArray]:
     """:func:`snapshot` of every sample of ``pos`` (T, N, 2): a dict of (T,) arrays, one per
-    :class:`Snapshot` attribute (keyword arguments as :func:`snapshot`)."""
+    :class:`Snapshot` attribute (keyword arguments as :func:`snapshot`); ``progress(fraction)``,
+    if given, hears the samples done (every 5 %)."""
     pos = np.asarray(pos, dtype=float)
     if pos.ndim != 3 or pos.shape[2] != 2:
         raise ValueError(f"pos must have shape (T, N, 2), got {pos.shape}")
-    rows = [snapshot(p, d, **kwargs).as_dict() for p in pos]
+    every = max(1, len(pos) // 20)
+    rows = []
+    for k, p in enumerate(pos):
+        rows.append(snapshot(p, d, **kwargs).as_dict())
+        if progress is not None and (k + 1) % every == 0:
+            progress((k + 1) / len(pos))
     keys = rows[0].keys() if rows else Snapshot.__dataclass_fields__.keys()
     return {k: np.array([row[k] for row in rows]) for k in keys}
 
@@ -266,8 +272,10 @@ def run_report(
     radius: float = 0.0,
     tolerance: float = TOLERANCE,
     max_samples: int = REPORT_SAMPLES,
+    progress=None,
 ) -> tuple[dict, dict[str, NDArray]]:
-    """The formation of a recorded run: ``(report, series)``.
+    """The formation of a recorded run: ``(report, series)`` (``progress(fraction)``: as
+    :func:`over_time`).
 
     Args:
         t: Sample times (T,) [s]; pos: positions (T, N, 2) [m]; ``d``, ``kappa``, ``radius``,
@@ -282,7 +290,8 @@ def run_report(
     t = np.asarray(t, dtype=float)
     pos = np.asarray(pos, dtype=float)
     keep = report_samples(len(t), max_samples)
-    series = over_time(pos[keep], d, kappa=kappa, radius=radius, tolerance=tolerance)
+    series = over_time(pos[keep], d, kappa=kappa, radius=radius, tolerance=tolerance,
+                       progress=progress)  # fmt: skip
     series["t"] = t[keep]
     final = {k: v[-1].item() for k, v in series.items() if k != "t"}
     report = {

@@ -12,6 +12,7 @@ Every function writes its file and returns the path.
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 
@@ -109,28 +110,35 @@ def plot_switching_functions(path, *, k_sw: float = 2.0, omegas=(0.5, 2.0, 5.0))
     return _save(fig, path)
 
 
-def write_step_figures(rows, out_dir) -> list[str]:
-    """All step-study figures into ``out_dir``; ``rows`` from ``steps.study(keep=True)``."""
+def write_step_figures(rows, out_dir, *, progress=None) -> list[str]:
+    """All step-study figures into ``out_dir``; ``rows`` from ``steps.study(keep=True)``;
+    ``progress(fraction, note)`` hears each figure written."""
     out = Path(out_dir)
-    paths = []
+    jobs = []  # (file name, function of its path)
     for friction in sorted({r["friction"] for r in rows if r["table"] == "I"}):
         sel = [r for r in rows if r["table"] == "I" and r["friction"] == friction]
-        paths.append(
-            plot_step_responses(
-                sel,
-                out / f"table1_pid_steps_c{friction:g}.png",
-                title=f"Table I: PID step responses, friction c = {friction:g}",
-            )
-        )
+        title = f"Table I: PID step responses, friction c = {friction:g}"
+        jobs.append((f"table1_pid_steps_c{friction:g}.png", functools.partial(
+            plot_step_responses, sel, title=title)))  # fmt: skip
     sel = [r for r in rows if r["table"] == "II"]
     if sel:
-        paths.append(
-            plot_step_responses(
-                sel, out / "table2_smc_steps.png", title="Table II: SMC step responses"
-            )
-        )
-    paths.append(plot_phase_portraits(out / "fig2_phase_portraits.png"))
-    paths.append(plot_switching_functions(out / "fig3_switching_functions.png"))
+        jobs.append(("table2_smc_steps.png", functools.partial(
+            plot_step_responses, sel, title="Table II: SMC step responses")))  # fmt: skip
+    jobs.append(("fig2_phase_portraits.png", plot_phase_portraits))
+    jobs.append(("fig3_switching_functions.png", plot_switching_functions))
+    return run_jobs(jobs, out, progress)
+
+
+def run_jobs(jobs, out: Path, progress=None) -> list[str]:
+    """Write each ``(file name, function of the path)`` of ``jobs`` into ``out``, telling
+    ``progress(fraction, note)`` before each and when all are done; returns the paths."""
+    paths = []
+    for k, (name, write) in enumerate(jobs):
+        if progress is not None:
+            progress(k / len(jobs), name)
+        paths.append(write(out / name))
+    if progress is not None:
+        progress(1.0, f"{len(jobs)} figures")
     return paths
 
 
@@ -380,13 +388,12 @@ def plot_lattice_over_time(result, path) -> str:
     return _save_exact(fig, path)
 
 
-def write_formation_figures(result, out_dir, *, stem: str | None = None) -> list[str]:
+def write_formation_figures(result, out_dir, *, stem: str | None = None,
+                            progress=None) -> list[str]:  # fmt: skip
     """``formation.png``, ``neighbours.png`` and ``lattice_time.png`` in ``out_dir`` (names
-    prefixed with ``stem_`` when given)."""
-    out = Path(out_dir)
+    prefixed with ``stem_`` when given); ``progress(fraction, note)`` hears each figure."""
     prefix = f"{stem}_" if stem else ""
-    return [
-        plot_formation(result, out / f"{prefix}formation.png"),
-        plot_neighbour_distances(result, out / f"{prefix}neighbours.png"),
-        plot_lattice_over_time(result, out / f"{prefix}lattice_time.png"),
-    ]
+    plots = (("formation", plot_formation), ("neighbours", plot_neighbour_distances),
+             ("lattice_time", plot_lattice_over_time))  # fmt: skip
+    jobs = [(f"{prefix}{name}.png", functools.partial(plot, result)) for name, plot in plots]
+    return run_jobs(jobs, Path(out_dir), progress)

@@ -178,8 +178,9 @@ def write_json(obj, path: str | os.PathLike) -> str:
     return write_text(json.dumps(obj, indent=1, allow_nan=False) + "\n", path)
 
 
-def write_trajectory(traj, path: str | os.PathLike, **extra: float) -> str:
-    """Write a trajectory (and ``extra`` scalars) as ``.npz`` atomically; returns the path."""
+def write_trajectory(traj, path: str | os.PathLike, progress=None, **extra: float) -> str:
+    """Write a trajectory (and ``extra`` scalars) as ``.npz`` atomically; returns the path.
+    ``progress(fraction)`` hears the bytes written."""
     with atomic_file(path, "wb") as f:
-        traj.save(f, **extra)
+        traj.save(f, progress=progress, **extra)
     return str(path)

@@ -19,10 +19,14 @@ class Progress:
         stream: where to write (default ``sys.stderr``); a live bar if it is a terminal, else a
             line each time ``fraction`` enters a new tenth.
         enabled: ``False`` shows nothing (``--quiet``).
+        announce: Show the 0 % line on entering (a stage that says it has begun before its
+            first report, so no wait is silent); off by default, where the first line means
+            that some work is done.
     """
 
-    def __init__(self, label: str, *, stream=None, enabled: bool = True):
+    def __init__(self, label: str, *, stream=None, enabled: bool = True, announce: bool = False):
         self.label = label
+        self.announce = announce
         self.stream = stream if stream is not None else sys.stderr
         self.enabled = enabled
         self.tty = getattr(self.stream, "isatty", lambda: False)()
@@ -34,6 +38,8 @@ class Progress:
         self.start = time.perf_counter()
         if self.enabled and self.tty:
             self._bar = tqdm(total=1.0, desc=self.label, file=self.stream, bar_format=BAR)
+        if self.announce:
+            self(0.0)
         return self
 
     def __exit__(self, *exc) -> None:

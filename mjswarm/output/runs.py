@@ -136,17 +136,22 @@ def run_with_outputs(base: Scenario, opts: RunOutputs, *, compare: str | None = 
         failures: list[str] = []  # every run finished: the data first, then each observer
         for name, result in results:
             if opts.out:
-                _attempt(failures, "--out", _write_data, result, opts.out, name, len(results))
+                _attempt(failures, "--out", _write_data, result, opts.out, name, len(results),
+                         opts.quiet)  # fmt: skip
         if rec is not None:
             _attempt(failures, "--rrd" if opts.rrd else "the recording", rec.close)
     for name, result in results:
         stem = name if len(results) > 1 else None
+        if not result.measured:
+            with Progress(f"metrics {name}", enabled=not opts.quiet, announce=True) as progress:
+                result.measure(progress)
         if opts.out:
-            _attempt(failures, "--out", _write_figure, result, opts.out, stem)
+            _attempt(failures, "--out", _write_figure, result, opts.out, stem, opts.quiet)
         if opts.figures:
-            _attempt(failures, "--figures", _write_formation, result, opts.figures, stem)
+            _attempt(failures, "--figures", _write_formation, result, opts.figures, stem,
+                     opts.quiet)  # fmt: skip
     if opts.out and len(results) > 1:
-        _attempt(failures, "--out", _write_comparison, results, opts.out)
+        _attempt(failures, "--out", _write_comparison, results, opts.out, opts.quiet)
     if opts.video:
         _attempt(failures, "--video", _run_video, opts, results)
     print_summaries([r.summary() for _, r in results], as_json=opts.json)
@@ -172,33 +177,44 @@ def _raise_failures(failures: list[str]) -> None:
         raise OutputError(failures[-1])
 
 
-def _write_data(result, out: str, name: str, n_runs: int) -> None:
+def _write_data(result, out: str, name: str, n_runs: int, quiet: bool = False) -> None:
     prefix = f"{name}_" if n_runs > 1 else ""
-    for path in (
-        write_trajectory(result.trajectory, Path(out) / f"{prefix}trajectory.npz"),
-        write_json(result.summary(), Path(out) / f"{prefix}summary.json"),
-    ):
+    with Progress(f"files {prefix}trajectory.npz", enabled=not quiet, announce=True) as progress:
+        npz = Path(out) / f"{prefix}trajectory.npz"
+        paths = [write_trajectory(result.trajectory, npz, lambda f: progress(0.2 * f, "npz"))]
+        result.measure(lambda f, note="": progress(0.2 + 0.8 * f, note))
+        paths.append(write_json(result.summary(), Path(out) / f"{prefix}summary.json"))
+    for path in paths:
         print(f"wrote {path}", file=sys.stderr)
 
 
-def _write_figure(result, out: str, stem: str | None) -> None:
+def _write_figure(result, out: str, stem: str | None, quiet: bool = False) -> None:
     from mjswarm.output.figures import plot_run
 
     prefix = f"{stem}_" if stem else ""
-    print(f"wrote {plot_run(result, Path(out) / f'{prefix}fig_run.png')}", file=sys.stderr)
+    with Progress(f"figure {prefix}fig_run.png", enabled=not quiet, announce=True) as progress:
+        path = plot_run(result, Path(out) / f"{prefix}fig_run.png")
+        progress(1.0)
+    print(f"wrote {path}", file=sys.stderr)
 
 
-def _write_comparison(results, folder: str) -> None:
+def _write_comparison(results, folder: str, quiet: bool = False) -> None:
     from mjswarm.output.comparison import write_comparison
 
-    for path in write_comparison(results, folder):
+    with Progress("figure comparison.png", enabled=not quiet, announce=True) as progress:
+        paths = write_comparison(results, folder)
+        progress(1.0)
+    for path in paths:
         print(f"wrote {path}", file=sys.stderr)
 
 
-def _write_formation(result, folder: str, stem: str | None) -> None:
+def _write_formation(result, folder: str, stem: str | None, quiet: bool = False) -> None:
     from mjswarm.output.figures import write_formation_figures
 
-    for path in write_formation_figures(result, folder, stem=stem):
+    label = f"figures {stem + ' ' if stem else ''}formation"
+    with Progress(label, enabled=not quiet, announce=True) as progress:
+        paths = write_formation_figures(result, folder, stem=stem, progress=progress)
+    for path in paths:
         print(f"wrote {path}", file=sys.stderr)
 
 
@@ -258,7 +274,7 @@ def _run_video(opts: RunOutputs, results) -> None:
 
     kw = dict(speed=opts.speed, camera=opts.camera, workers=opts.workers, trail=opts.trail,
               edges=opts.edges)  # fmt: skip
-    with Progress(f"video {opts.video}", enabled=not opts.quiet) as progress:
+    with Progress(f"video {opts.video}", enabled=not opts.quiet, announce=True) as progress:
         if len(results) == 1:
             render_video(results[0][1], opts.video, progress=progress, **kw)
         else:

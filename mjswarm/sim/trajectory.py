@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+SAVE_CHUNK = 8 << 20  # [bytes] written between two progress reports
+
 
 class SimulationError(RuntimeError):
     """A run that could not finish; ``partial`` holds the trajectory up to the failure."""
@@ -36,15 +38,37 @@ class Trajectory:
             self.t[:n], self.pos[:n], self.vel[:n], self.v_ref[:n], self.u[:n], self.collisions
         )
 
-    def save(self, path, **extra: float) -> None:
-        """Write the arrays (and any ``extra`` scalars) to a compressed ``.npz`` (a path or a
-        binary file open for writing)."""
-        np.savez_compressed(
-            path, t=self.t, pos=self.pos, vel=self.vel, v_ref=self.v_ref, u=self.u,
+    def save(self, path, progress=None, **extra: float) -> None:
+        """Write the arrays (and any ``extra`` scalars) to an ``.npz`` (a path or a
+        binary file open for writing), as :func:`numpy.savez` does, in chunks of ``SAVE_CHUNK``
+        bytes, telling ``progress(fraction)`` (if given) after each. Stored, not deflated:
+        recorded floats deflate by only ~7 %, at ~14 s per 100 MB here."""
+        import zipfile
+
+        arrays = dict(
+            t=self.t, pos=self.pos, vel=self.vel, v_ref=self.v_ref, u=self.u,
             collision_times=np.array([c[0] for c in self.collisions], dtype=float),
             collision_geoms=np.array([c[1:] for c in self.collisions], dtype=str).reshape(-1, 2),
-            **extra,
+            **{k: np.asarray(v) for k, v in extra.items()},
         )  # fmt: skip
+        total = max(1, sum(a.nbytes for a in arrays.values()))
+        done = 0
+        with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as zf:
+            for name, a in arrays.items():
+                a = np.require(a, requirements="C")  # keeps a 0-d scalar 0-d
+                with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+                    np.lib.format.write_array_header_1_0(
+                        fh, np.lib.format.header_data_from_array_1_0(a)
+                    )
+                    flat = a.reshape(-1).view(np.uint8) if a.dtype.kind != "U" else None
+                    if flat is None:
+                        fh.write(a.tobytes())
+                        continue
+                    for lo in range(0, len(flat), SAVE_CHUNK):
+                        fh.write(flat[lo : lo + SAVE_CHUNK].data)
+                        done += min(SAVE_CHUNK, len(flat) - lo)
+                        if progress is not None:
+                            progress(done / total)  # fmt: skip
 
     @classmethod
     def load(cls, path: str) -> tuple[Trajectory, dict[str, float]]:

@@ -264,6 +264,26 @@ class RunResult:
         """``(report, series)`` of the formation (:func:`lattice_report`), computed once."""
         return lattice_report(self.scenario, self.trajectory, self.phases)
 
+    @property
+    def measured(self) -> bool:
+        """Whether :meth:`measure` (or :attr:`report`) has run."""
+        return "report" in self.__dict__
+
+    def measure(self, progress: Callable[[float, str], None] | None = None) -> RunSummary:
+        """Compute the formation metrics and the summary now (each once, as :attr:`lattice` and
+        :attr:`report` would), telling ``progress(fraction, note)`` how far they are."""
+        say = progress or (lambda fraction, note="": None)
+        if "lattice" not in self.__dict__:  # the cached property's slot
+            say(0.0, "formation metrics")
+            self.__dict__["lattice"] = lattice_report(
+                self.scenario, self.trajectory, self.phases,
+                progress=lambda f: say(0.8 * f, "formation metrics"),
+            )  # fmt: skip
+        say(0.8, "summary")
+        report = self.report
+        say(1.0, "summary")
+        return report
+
     @functools.cached_property
     def report(self) -> RunSummary:
         """The run's typed summary (:class:`~mjswarm.studies.summary.RunSummary`)."""
@@ -329,7 +349,7 @@ def _max_norm(a: np.ndarray) -> float:
 
 
 def lattice_report(
-    scenario: Scenario, traj: Trajectory, phases: Phases
+    scenario: Scenario, traj: Trajectory, phases: Phases, progress=None
 ) -> tuple[dict, dict[str, np.ndarray]]:
     """The formation of a run (the summary's ``lattice``) and its series over the measured
     samples: :func:`~mjswarm.analysis.formation.run_report` at the desired distance with the
@@ -339,7 +359,7 @@ def lattice_report(
     settle_time`) and MuJoCo's contact onsets between two robots (``robot_contacts``)."""
     radius = scenario.plant.radius
     report, series = formation.run_report(
-        traj.t, traj.pos, scenario.formation.desired_distance, radius=radius
+        traj.t, traj.pos, scenario.formation.desired_distance, radius=radius, progress=progress
     )
     min_sep = phases.min_robot_robot
     report["min_separation"] = min_sep if math.isfinite(min_sep) else None

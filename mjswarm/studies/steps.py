@@ -16,6 +16,8 @@ readings and the numbers: ``docs/controllers/pid.md``, ``docs/controllers/smc.md
 from __future__ import annotations
 
 import math
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,7 +29,7 @@ from mjswarm.robot.controllers import PID, SlidingMode
 from mjswarm.robot.law import Law, compiled
 from mjswarm.scenarios.config import Plant, Robots, Scenario
 from mjswarm.sim.model import build_model
-from mjswarm.sim.simulation import Simulation
+from mjswarm.sim.simulation import Simulation, SimulationError
 from mjswarm.studies.run import check_backend, run_all
 
 TABLE_I_FRICTIONS = (0.01, 1.0)  # the stated plant, and the one that matches Table I
@@ -126,9 +128,11 @@ def study(
     keep: bool = False,
     threads: int = 2,
     backend: str | None = None,
+    progress: Callable[[float, str], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Every row of Tables I (for each friction in ``TABLE_I_FRICTIONS``) and II, the responses
-    run ``threads`` at a time (:func:`mjswarm.studies.run.run_all`).
+    run ``threads`` at a time (:func:`mjswarm.studies.run.run_all`); ``progress(fraction,
+    note)`` hears the responses prepared (the first tenth) and finished.
 
     Returns rows ``{"table", "controller", "params", "friction", "settling_time", "overshoot",
     "rise_time", "paper": {...}}``; with ``keep`` each row also holds its ``"trajectory"``.
@@ -144,9 +148,25 @@ def study(
         if r.omega_printed != r.omega:
             params = {**params, "omega_printed": r.omega_printed}
         cases.append(("II", "smc", params, 0.01, ctrl, r))
-    sims = [step_simulation(c[4], friction=c[3], step=step, duration=duration, timestep=timestep,
-                            backend=backend) for c in cases]  # fmt: skip
-    trajectories = run_all(sims, threads=threads)
+    report = progress or (lambda fraction, note="": None)
+    sims = []
+    for k, c in enumerate(cases):  # the first one compiles the step law if it is not cached
+        report(0.1 * k / len(cases), f"preparing response {k + 1}/{len(cases)}")
+        sims.append(step_simulation(c[4], friction=c[3], step=step, duration=duration,
+                                    timestep=timestep, backend=backend))  # fmt: skip
+    done, lock = [0], threading.Lock()
+
+    def job(sim):
+        try:
+            out = sim.run()
+        except SimulationError as e:
+            out = e
+        with lock:
+            done[0] += 1
+            report(0.1 + 0.9 * done[0] / len(sims), f"{done[0]}/{len(sims)} responses")
+        return out
+
+    trajectories = run_all(sims, threads=threads, job=job)
     for traj in trajectories:
         if isinstance(traj, Exception):
             raise traj
