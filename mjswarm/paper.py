@@ -205,8 +205,12 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
     stages = Stages(names, opts.quiet)
 
     stages.begin("step responses of Tables I and II")
-    rows = steps.study(duration=opts.step_duration, keep=True, threads=os.cpu_count() or 1)
-    figure_paths = figures.write_step_figures(rows, out)
+    quiet = opts.quiet
+    with Progress("      responses", enabled=not quiet, announce=True) as progress:
+        rows = steps.study(duration=opts.step_duration, keep=True, threads=os.cpu_count() or 1,
+                           progress=progress)  # fmt: skip
+    with Progress("      figures", enabled=not quiet, announce=True) as progress:
+        figure_paths = figures.write_step_figures(rows, out, progress=progress)
     stages.end()
 
     stages.begin(f"{len(scenarios)} swarm runs")
@@ -215,40 +219,27 @@ def regenerate(opts: PaperOptions) -> dict[str, Any]:
     stages.end()
 
     stages.begin("Figs. 4, 5, 6")
-    figure_paths.append(
-        figures.plot_run(
-            results["merheb2018_pid"],
-            out / "fig4_merheb2018.png",
-            title="Fig. 4: first key study (Merheb 2018), PID",
-        )  # fmt: skip
-    )
-    figure_paths.append(
-        figures.plot_run(
-            results["elkilany2020_pid"],
-            out / "fig5_elkilany2020.png",
-            title="Fig. 5: second key study (Elkilany 2020), PID",
-        )  # fmt: skip
-    )
-    figure_paths.append(
-        figures.plot_run(
-            results["elkilany2020_smc"],
-            out / "fig5_elkilany2020_smc.png",
-            title="Elkilany 2020 with SMC (Table III, right column)",
-        )  # fmt: skip
-    )
-    figure_paths.append(
-        figures.plot_paths(
-            [results["fig6a_obstacles"], results["fig6b_initial"]],
-            out / "fig6_variations.png",
+    jobs = [
+        ("fig4_merheb2018.png", functools.partial(figures.plot_run, results["merheb2018_pid"],
+                                        title="Fig. 4: first key study (Merheb 2018), PID")),
+        ("fig5_elkilany2020.png", functools.partial(figures.plot_run, results["elkilany2020_pid"],
+                                          title="Fig. 5: second key study (Elkilany 2020), PID")),
+        ("fig5_elkilany2020_smc.png", functools.partial(
+            figures.plot_run, results["elkilany2020_smc"],
+            title="Elkilany 2020 with SMC (Table III, right column)")),
+        ("fig6_variations.png", lambda path: figures.plot_paths(
+            [results["fig6a_obstacles"], results["fig6b_initial"]], path,
             titles=["(a) three obstacles", "(b) other initial positions"],
-            suptitle="Fig. 6: Elkilany 2020 + PID",
-        )
-    )
+            suptitle="Fig. 6: Elkilany 2020 + PID")),
+    ]  # fmt: skip
+    with Progress("      figures", enabled=not quiet, announce=True) as progress:
+        figure_paths += figures.run_jobs(jobs, out, progress)
     stages.end()
 
     if opts.rerun:
         stages.begin("paper.rrd")
-        write_recording(results, out / "paper.rrd")
+        with Progress("      recording", enabled=not quiet, announce=True) as progress:
+            write_recording(results, out / "paper.rrd", progress)
         stages.end()
     else:
         stages.begin("skipped (--no-rerun)")
@@ -273,7 +264,7 @@ def _video_stage(opts: PaperOptions, results: dict[str, RunResult], stages, out:
 
         names = [f"{field}_{ctrl}" for field in FIELDS for ctrl in CONTROLLERS]
         grid = [(name.replace("_", " + "), results[name]) for name in names]
-        with Progress("      video", enabled=not opts.quiet) as progress:
+        with Progress("      video", enabled=not opts.quiet, announce=True) as progress:
             render_comparison(
                 grid, str(out / "comparison.mp4"), width=opts.video_width,
                 height=opts.video_height, fps=opts.fps, progress=progress, speed=opts.speed,
@@ -285,15 +276,20 @@ def _video_stage(opts: PaperOptions, results: dict[str, RunResult], stages, out:
         stages.begin("skipped (--no-video)")
 
 
-def write_recording(results: dict[str, RunResult], path: Path) -> None:
-    """All runs in one ``.rrd``, each under its own entity prefix."""
+def write_recording(results: dict[str, RunResult], path: Path, progress=None) -> None:
+    """All runs in one ``.rrd``, each under its own entity prefix (``progress(fraction,
+    note)`` hears each run logged)."""
     from mjswarm.output.recording import Recording
 
     with atomic_path(path) as tmp, Recording(rrd=str(tmp)) as rec:
-        for name, result in results.items():
+        for k, (name, result) in enumerate(results.items()):
+            if progress is not None:
+                progress(k / len(results), name)
             logger = rec.run_logger(name, result.scenario)
             logger.on_chunk(result.trajectory, 0, len(result.trajectory))
             logger.finish(result)
+        if progress is not None:
+            progress(1.0, f"{len(results)} runs")
 
 
 def build_tables(rows, results: dict[str, RunResult]) -> dict[str, Any]:
