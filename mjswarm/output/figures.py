@@ -155,6 +155,8 @@ def _shade_phases(ax, phases: dict, t_end: float) -> None:
                    label=label)  # fmt: skip
 
 
+NAMED_ROBOTS = 3  # above: the distance panels show a min/median/max band, the paths one entry
+OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0}  # legends
 PLOT_ROBOTS_MAX = 20  # robots drawn in the distance panels of plot_run (the first ones)
 PLOT_PAIRS_MAX_ROBOTS = 10  # above: panel (d) shows the smallest separation, not every pair
 
@@ -201,7 +203,7 @@ def _draw_paths(ax, result, *, title: str) -> None:
         ax.plot(*ob.position, "kx", ms=8, mew=2, label="obstacle" if k == 0 else None)
     for i in range(n):
         colour = palette.rgba(palette.robot_rgb(i))
-        label = f"robot {i + 1}" if n <= 10 else None
+        label = f"robot {i + 1}" if n <= NAMED_ROBOTS else "paths" if i == 0 else None
         ax.plot(tr.pos[:, i, 0], tr.pos[:, i, 1], color=colour, lw=1.3, label=label)
         ax.plot(*tr.pos[0, i], "o", color=colour, ms=5)
         ax.plot(*tr.pos[-1, i], "s", color=colour, ms=5)
@@ -227,10 +229,10 @@ def plot_run(result, path, *, title: str | None = None) -> str:
         return plot_swarm_run(result, path, title=title)
     phases = result.summary()["phases"]
     dist = distance_series(result)
-    fig, axes = plt.subplots(2, 2, figsize=(12, 9))
+    fig, axes = plt.subplots(2, 2, figsize=(14, 9), layout="constrained")
     title = title or f"{s.name}: {s.field.kind} + {s.controller.kind}"
     _draw_paths(axes[0, 0], result, title=f"(a) swarm motion — {title}")
-    axes[0, 0].legend(fontsize=7, loc="best")
+    axes[0, 0].legend(fontsize=7, **OUTSIDE)
     t_end = float(tr.t[-1])
     panels = [
         (axes[0, 1], dist["robot_target"], "(b) robot–target distance",
@@ -243,7 +245,16 @@ def plot_run(result, path, *, title: str | None = None) -> str:
     i_idx, j_idx = dist["pairs"] if dist["pairs"] is not None else (None, None)
     for ax, series, name, refs in panels:
         _shade_phases(ax, phases, t_end)
-        if series.shape[1] and np.isfinite(series).any():
+        t_axis = dist["t_rr"] if name.startswith("(d)") else tr.t
+        if series.shape[1] > NAMED_ROBOTS and np.isfinite(series).any():  # a band, not 28 lines
+            what = "pairs" if name.startswith("(d)") and i_idx is not None else "robots"
+            with np.errstate(invalid="ignore"):
+                lo, mid, hi = (np.nanmin(series, 1), np.nanmedian(series, 1),
+                               np.nanmax(series, 1))  # fmt: skip
+            ax.fill_between(t_axis, lo, hi, color="C0", alpha=0.25, lw=0,
+                            label=f"min–max of {series.shape[1]} {what}")  # fmt: skip
+            ax.plot(t_axis, mid, color="C0", lw=1.4, label="median")
+        elif series.shape[1] and np.isfinite(series).any():
             for k in range(series.shape[1]):
                 if name.startswith("(d)") and i_idx is None:
                     label, colour = "smallest separation", "C0"
@@ -253,14 +264,13 @@ def plot_run(result, path, *, title: str | None = None) -> str:
                 else:
                     label = f"robot {k + 1}" if k < 10 else None
                     colour = palette.rgba(palette.robot_rgb(k))
-                t_axis = dist["t_rr"] if name.startswith("(d)") else tr.t
                 ax.plot(t_axis, series[:, k], color=colour, lw=1.2, label=label)
         for value, label in refs:
             ax.axhline(value, color="k", ls="--", lw=1, label=f"{label} = {value:g} m")
         ax.set(xlabel="time [s]", ylabel="distance [m]", title=name)
         ax.set_xlim(0, t_end)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper right")
+        ax.legend(fontsize=7, **OUTSIDE)
     return _save(fig, path)
 
 
@@ -320,8 +330,13 @@ def plot_formation(result, path, *, title: str | None = None) -> str:
     for k in (-report["tolerance"], report["tolerance"]):
         bar.ax.axhline(k, color="k", lw=0.8)
     ms = max(1.5, 6.0 - 1.5 * np.log10(max(len(pos), 1)))
+    start = result.trajectory.pos[0]
+    ax.plot(start[:, 0], start[:, 1], ".", color="0.7", ms=ms, label="starts")
     ax.plot(pos[:, 0], pos[:, 1], "o", color="0.2", ms=ms, label=f"{len(pos)} robots")
     for k, ob in enumerate(s.obstacles):
+        ax.add_patch(plt.Circle(ob.position, s.field.d_lim_obstacle, lw=0, alpha=0.15,
+                                color=palette.rgba(palette.OBSTACLE),
+                                label="repulsive region d_lim" if k == 0 else None))  # fmt: skip
         ax.plot(*ob.position, "kx", ms=8, mew=2, label="obstacle" if k == 0 else None)
     ax.plot(*s.target.position, "*", color=palette.rgba(palette.TARGET), ms=14, label="target")
     f = report["final"]
@@ -338,7 +353,7 @@ def plot_formation(result, path, *, title: str | None = None) -> str:
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    fig.legend(fontsize=8, loc="outside lower center", ncols=5)  # outside the data
     return _save_exact(fig, path)
 
 
@@ -348,12 +363,13 @@ def plot_neighbour_distances(result, path) -> str:
     d, tol = report["desired_distance"], report["tolerance"]
     fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
     r = report["kappa"] * d
+    lo = min(d * (1 - 2 * tol), float(dist.min()) if dist.size else d) * 0.98  # the data's range
     if dist.size:
-        ax.hist(dist, bins=np.linspace(0.0, r, 49), color="C0", label=f"{dist.size} edges")
+        ax.hist(dist, bins=np.linspace(lo, r, 49), color="C0", label=f"{dist.size} edges")
     ax.axvspan(d * (1 - tol), d * (1 + tol), color="C2", alpha=0.2, label=f"±{tol:.0%} band")
     ax.axvline(d, color="k", ls="--", lw=1.2, label=f"d = {d:g} m")
     ax.set(xlabel="neighbour distance d_ij [m] (edges, d_ij < kappa d)", ylabel="edges",
-           title="Neighbour distances of the final formation", xlim=(0.0, r))  # fmt: skip
+           title="Neighbour distances of the final formation", xlim=(lo, r))  # fmt: skip
     ax.legend(fontsize=8)
     return _save_exact(fig, path)
 

@@ -83,7 +83,7 @@ def _formation(ax, fig, result) -> None:
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncols=6)  # outside
 
 
 def _series(axes, result) -> None:
@@ -119,7 +119,7 @@ def _series(axes, result) -> None:
                 ax.axvline(report[key], color=colour, lw=1, label=f"{text} {report[key]:.1f} s")
         ax.set_xlim(t[0], t[-1])
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, loc="best")
+        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
 def plot_swarm_run(result, path: str | os.PathLike, *, title: str | None = None) -> str:
