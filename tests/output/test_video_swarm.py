@@ -3,6 +3,9 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -13,7 +16,8 @@ from mjswarm.output.video.trails import check_trail, resolve_trail
 from mjswarm.scenarios import load_scenario
 from mjswarm.studies.run import run_scenario
 
-from .test_video import read_frames
+sys.path.insert(0, str(Path(__file__).parent))
+from test_video import read_frames  # noqa: E402
 
 pytestmark = pytest.mark.render
 
@@ -65,7 +69,7 @@ def test_scale_bar_is_drawn_at_its_length(paper8, tmp_path):
     length = legend.nice_length(legend.SCALE_FRACTION * W / panel.scale)
     frame = _last_frame(paper8, tmp_path, "bar")
     box = frame[H - 40 :, W - W // 3 :]
-    white = (box > 200).all(axis=-1)
+    white = (box > 235).all(axis=-1)  # the ink; the floor is ~214
     longest = max(np.diff(np.flatnonzero(np.diff(np.r_[0, row, 0]))).max(initial=0)
                   for row in white.astype(int))  # fmt: skip
     assert abs(longest - length * panel.scale) <= 3, (longest, length * panel.scale)
@@ -112,8 +116,12 @@ def test_swarm_robots_take_their_lattice_error_colour(swarm, tmp_path):
     want = style.error_rgb(np.nan_to_num(errors)).astype(int)
     want[np.isnan(errors)] = style.LONE
     assert np.array_equal(look.fill, want)
-    close = np.abs(seen - want).max(axis=1) < 45
-    assert close.mean() > 0.9, close.mean()
+    close = np.abs(seen - want).max(axis=1) < 45  # 3 px discs: H.264 halves their chroma
+    assert close.mean() > 0.75, close.mean()
+    strong = np.abs(np.nan_to_num(errors)) > 0.6 * style.ERROR_LIMIT
+    assert strong.sum() >= 5
+    redder = seen[strong, 0] > seen[strong, 2]  # too far: red; too close: blue
+    assert (redder == (errors[strong] > 0)).mean() > 0.9
 
 
 def test_edges_are_drawn_when_asked(swarm, tmp_path):
