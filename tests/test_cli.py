@@ -89,9 +89,9 @@ def test_run_video_renders_at_the_given_speed(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(video, "render_video", fake_render)
     out = tmp_path / "v.mp4"
     argv = ["run", "--set", "duration=0.05", "--video", str(out), "--speed", "2.5", "--quiet"]
-    assert main([*argv, "--workers", "1", "--camera", "follow"]) == 0
+    assert main([*argv, "--workers", "1", "--camera", "follow", "--trail", "3", "--edges"]) == 0
     assert seen == {"speed": 2.5, "camera": "follow", "workers": 1, "progress": seen["progress"],
-                    "path": str(out), "duration": 0.05}  # fmt: skip
+                    "path": str(out), "duration": 0.05, "trail": 3.0, "edges": True}  # fmt: skip
     assert f"wrote {out}" in capsys.readouterr().err
 
 
