@@ -30,13 +30,18 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_steps(args: argparse.Namespace) -> int:
+    from mjswarm.output.progress import Progress
     from mjswarm.studies.steps import NOTES, format_tables, json_rows, study
 
-    rows = study(duration=args.duration, timestep=args.timestep, keep=args.out is not None)
+    with Progress("steps: Tables I and II", announce=True) as progress:
+        rows = study(duration=args.duration, timestep=args.timestep, keep=args.out is not None,
+                     progress=progress)  # fmt: skip
     if args.out:
         from mjswarm.output.figures import write_step_figures
 
-        for path in write_step_figures(rows, args.out):
+        with Progress("steps: figures", announce=True) as progress:
+            paths = write_step_figures(rows, args.out, progress=progress)
+        for path in paths:
             print(f"wrote {path}", file=sys.stderr)
     if args.json:
         print(json.dumps(json_rows(rows), indent=1, allow_nan=False))
@@ -72,6 +77,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         camera=args.camera,
         strip=_strip_choice(args),
         video_workers=args.workers,
+        trail=args.trail,
+        edges=args.edges,
         rerun=not args.no_rerun,
         quiet=args.quiet,
     )
@@ -191,6 +198,12 @@ class _OldSpelling(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
+TRAIL_HELP = (
+    "the video's trails: the last SECONDS of each path, fading (0: none, 'full': whole paths; "
+    "default: whole paths below 13 robots, else 10 s)"
+)
+
+
 def _add_video_view_args(p: argparse.ArgumentParser, *, old_workers: bool = False) -> None:
     """``--camera`` (checked by the video package: one line naming the allowed values), the
     playback ``--speed`` and ``--workers``, the number of rendering processes (``old_workers``:
@@ -203,9 +216,25 @@ def _add_video_view_args(p: argparse.ArgumentParser, *, old_workers: bool = Fals
                    "run plays in 20 s)")  # fmt: skip
     p.add_argument("--workers", type=_int, metavar="N",
                    help="processes drawing the video's frames (default: one per CPU)")  # fmt: skip
+    p.add_argument("--trail", type=_trail, metavar="SECONDS", help=TRAIL_HELP)
+    p.add_argument(
+        "--edges",
+        action="store_true",
+        help="the video draws the proximity edges, coloured by their error",
+    )
     if old_workers:
         p.add_argument("--video-workers", dest="workers", type=_int, action=_OldSpelling,
                        use="--workers", help=argparse.SUPPRESS)  # fmt: skip
+
+
+def _trail(text: str) -> float:
+    """An argparse type: ``--trail`` seconds >= 0 or ``full``."""
+    from mjswarm.output.video.trails import check_trail
+
+    try:
+        return check_trail(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e).replace("trail must", "must")) from None
 
 
 def _positive_int(text: str) -> int:

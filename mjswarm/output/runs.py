@@ -38,6 +38,8 @@ class RunOutputs:
     camera: str = "fixed"  # the video's view
     speed: float = DEFAULT_SPEED  # [s/s] simulated seconds per video second
     workers: int | None = None  # processes drawing the video, None: one per CPU
+    trail: float | None = None  # [s] the video's trails (None: automatic; inf: whole paths)
+    edges: bool = False  # the video draws the proximity edges
     backend: str | None = None  # "numba", "numpy" or None (the default)
     record_every: int | None = None  # None: every step unless the recording passes 500 MB
     json: bool = False  # summaries as JSON on stdout
@@ -108,10 +110,12 @@ def run_with_outputs(base: Scenario, opts: RunOutputs, *, compare: str | None = 
         record_every = max(default_record_every(scenario) for _, scenario in runs)
     if opts.video:  # the options alone decide: checked first
         from mjswarm.output.video import check_options, check_speed, check_workers, frame_count
+        from mjswarm.output.video.trails import check_trail
 
         check_options(1280, 720, 30, opts.camera)
         check_speed(opts.speed)
         check_workers(opts.workers)
+        check_trail(opts.trail)
         frame_count(max(s.duration for _, s in runs), 30, opts.speed)
     for _, scenario in runs:  # before any output is opened or model built
         check_memory(scenario, record_every)
@@ -132,17 +136,22 @@ def run_with_outputs(base: Scenario, opts: RunOutputs, *, compare: str | None = 
         failures: list[str] = []  # every run finished: the data first, then each observer
         for name, result in results:
             if opts.out:
-                _attempt(failures, "--out", _write_data, result, opts.out, name, len(results))
+                _attempt(failures, "--out", _write_data, result, opts.out, name, len(results),
+                         opts.quiet)  # fmt: skip
         if rec is not None:
             _attempt(failures, "--rrd" if opts.rrd else "the recording", rec.close)
     for name, result in results:
         stem = name if len(results) > 1 else None
+        if not result.measured:
+            with Progress(f"metrics {name}", enabled=not opts.quiet, announce=True) as progress:
+                result.measure(progress)
         if opts.out:
-            _attempt(failures, "--out", _write_figure, result, opts.out, stem)
+            _attempt(failures, "--out", _write_figure, result, opts.out, stem, opts.quiet)
         if opts.figures:
-            _attempt(failures, "--figures", _write_formation, result, opts.figures, stem)
+            _attempt(failures, "--figures", _write_formation, result, opts.figures, stem,
+                     opts.quiet)  # fmt: skip
     if opts.out and len(results) > 1:
-        _attempt(failures, "--out", _write_comparison, results, opts.out)
+        _attempt(failures, "--out", _write_comparison, results, opts.out, opts.quiet)
     if opts.video:
         _attempt(failures, "--video", _run_video, opts, results)
     print_summaries([r.summary() for _, r in results], as_json=opts.json)
@@ -168,33 +177,44 @@ def _raise_failures(failures: list[str]) -> None:
         raise OutputError(failures[-1])
 
 
-def _write_data(result, out: str, name: str, n_runs: int) -> None:
+def _write_data(result, out: str, name: str, n_runs: int, quiet: bool = False) -> None:
     prefix = f"{name}_" if n_runs > 1 else ""
-    for path in (
-        write_trajectory(result.trajectory, Path(out) / f"{prefix}trajectory.npz"),
-        write_json(result.summary(), Path(out) / f"{prefix}summary.json"),
-    ):
+    with Progress(f"files {prefix}trajectory.npz", enabled=not quiet, announce=True) as progress:
+        npz = Path(out) / f"{prefix}trajectory.npz"
+        paths = [write_trajectory(result.trajectory, npz, lambda f: progress(0.2 * f, "npz"))]
+        result.measure(lambda f, note="": progress(0.2 + 0.8 * f, note))
+        paths.append(write_json(result.summary(), Path(out) / f"{prefix}summary.json"))
+    for path in paths:
         print(f"wrote {path}", file=sys.stderr)
 
 
-def _write_figure(result, out: str, stem: str | None) -> None:
+def _write_figure(result, out: str, stem: str | None, quiet: bool = False) -> None:
     from mjswarm.output.figures import plot_run
 
     prefix = f"{stem}_" if stem else ""
-    print(f"wrote {plot_run(result, Path(out) / f'{prefix}fig_run.png')}", file=sys.stderr)
+    with Progress(f"figure {prefix}fig_run.png", enabled=not quiet, announce=True) as progress:
+        path = plot_run(result, Path(out) / f"{prefix}fig_run.png")
+        progress(1.0)
+    print(f"wrote {path}", file=sys.stderr)
 
 
-def _write_comparison(results, folder: str) -> None:
+def _write_comparison(results, folder: str, quiet: bool = False) -> None:
     from mjswarm.output.comparison import write_comparison
 
-    for path in write_comparison(results, folder):
+    with Progress("figure comparison.png", enabled=not quiet, announce=True) as progress:
+        paths = write_comparison(results, folder)
+        progress(1.0)
+    for path in paths:
         print(f"wrote {path}", file=sys.stderr)
 
 
-def _write_formation(result, folder: str, stem: str | None) -> None:
+def _write_formation(result, folder: str, stem: str | None, quiet: bool = False) -> None:
     from mjswarm.output.figures import write_formation_figures
 
-    for path in write_formation_figures(result, folder, stem=stem):
+    label = f"figures {stem + ' ' if stem else ''}formation"
+    with Progress(label, enabled=not quiet, announce=True) as progress:
+        paths = write_formation_figures(result, folder, stem=stem, progress=progress)
+    for path in paths:
         print(f"wrote {path}", file=sys.stderr)
 
 
@@ -252,8 +272,9 @@ def failure_summary(scenario: Scenario, partial, error: str) -> dict:
 def _run_video(opts: RunOutputs, results) -> None:
     from mjswarm.output.video import render_comparison, render_video
 
-    kw = dict(speed=opts.speed, camera=opts.camera, workers=opts.workers)
-    with Progress(f"video {opts.video}", enabled=not opts.quiet) as progress:
+    kw = dict(speed=opts.speed, camera=opts.camera, workers=opts.workers, trail=opts.trail,
+              edges=opts.edges)  # fmt: skip
+    with Progress(f"video {opts.video}", enabled=not opts.quiet, announce=True) as progress:
         if len(results) == 1:
             render_video(results[0][1], opts.video, progress=progress, **kw)
         else:
@@ -284,6 +305,8 @@ class CompareVideo:
     strip: bool | tuple[str, ...] = True  # the strip under the grid: True = automatic
     antialias: bool = False  # multisampling of the tracking views
     workers: int | None = None  # processes drawing the frames, None: one per CPU
+    trail: float | None = None  # [s] trails (None: automatic; inf: whole paths)
+    edges: bool = False  # draw the proximity edges
     quiet: bool = False
 
 
@@ -305,6 +328,7 @@ def compare_runs(scenario: str, runs: str, overrides: list[str], video: CompareV
         render_comparison,
         strip_height,
     )
+    from mjswarm.output.video.trails import check_trail
     from mjswarm.studies.run import run_scenario
 
     pairs = parse_runs(runs)
@@ -312,6 +336,7 @@ def compare_runs(scenario: str, runs: str, overrides: list[str], video: CompareV
     check_options(v.width, v.height, v.fps, v.camera)
     check_speed(v.speed)
     check_workers(v.workers)
+    check_trail(v.trail)
     path = check_path(v.out)
     from mjswarm.output.video.strip import parse_strip
 
@@ -341,6 +366,8 @@ def compare_runs(scenario: str, runs: str, overrides: list[str], video: CompareV
             speed=v.speed,
             strip=bar,
             workers=v.workers,
+            trail=v.trail,
+            edges=v.edges,
         )
     print(f"wrote {path}", file=sys.stderr)
     return path
