@@ -7,6 +7,7 @@ import dataclasses
 import json
 import sys
 
+from mjswarm import cli_options as argtypes
 from mjswarm.scenarios.config import ConfigError  # importing mjswarm set MUJOCO_GL (see there)
 
 
@@ -51,19 +52,10 @@ def _cmd_steps(args: argparse.Namespace) -> int:
     return 0
 
 
-def _size(text: str) -> tuple[int, int]:
-    """``WxH`` as two integers (``--video-size``)."""
-    try:
-        width, height = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise ValueError(f"--video-size must look like 1280x720, got {text!r}") from None
-    return width, height
-
-
 def _cmd_paper(args: argparse.Namespace) -> int:
     from mjswarm.paper import PaperOptions, regenerate
 
-    width, height = _size(args.video_size)
+    width, height = argtypes.size(args.video_size)
     opts = PaperOptions(
         out=args.out,
         duration=args.duration,
@@ -166,13 +158,6 @@ def _strip_choice(args: argparse.Namespace):  # False, the --strip quantities, o
 STRIP_HELP = "strip quantities: distance, speed, force, error (default: the most different)"
 
 
-def _int(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-
-
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """Returns the exit status (130 when interrupted by Ctrl-C or SIGTERM)."""
     from mjswarm.sweep.command import sweep_command
@@ -183,19 +168,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 CAMERA_HELP = "view: fixed (the whole scenario, default), follow (tracks the swarm), perspective"
-
-
-class _OldSpelling(argparse.Action):
-    """An option's old name, kept as an alias: it stores what the new one stores and says, in
-    one line on stderr, which spelling to use."""
-
-    def __init__(self, option_strings, dest, *, use: str, **kwargs):
-        super().__init__(option_strings, dest, **kwargs)
-        self.use = use
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        print(f"mjswarm: {option_string} is an old spelling; use {self.use}", file=sys.stderr)
-        setattr(namespace, self.dest, values)
 
 
 TRAIL_HELP = (
@@ -214,38 +186,18 @@ def _add_video_view_args(p: argparse.ArgumentParser, *, old_workers: bool = Fals
     p.add_argument("--speed", type=float, default=DEFAULT_SPEED, metavar="S",
                    help=f"simulated seconds per video second (default {DEFAULT_SPEED:g}: an 80 s "
                    "run plays in 20 s)")  # fmt: skip
-    p.add_argument("--workers", type=_int, metavar="N",
+    p.add_argument("--workers", type=argtypes.int_, metavar="N",
                    help="processes drawing the video's frames (default: one per CPU)")  # fmt: skip
-    p.add_argument("--trail", type=_trail, metavar="SECONDS", help=TRAIL_HELP)
+    p.add_argument("--trail", type=argtypes.trail, metavar="SECONDS", help=TRAIL_HELP)
     p.add_argument(
         "--edges",
         action="store_true",
         help="the video draws the proximity edges, coloured by their error",
     )
     if old_workers:
-        p.add_argument("--video-workers", dest="workers", type=_int, action=_OldSpelling,
-                       use="--workers", help=argparse.SUPPRESS)  # fmt: skip
-
-
-def _trail(text: str) -> float:
-    """An argparse type: ``--trail`` seconds >= 0 or ``full``."""
-    from mjswarm.output.video.trails import check_trail
-
-    try:
-        return check_trail(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e).replace("trail must", "must")) from None
-
-
-def _positive_int(text: str) -> int:
-    """An argparse type: an integer >= 1 (argparse turns the ValueError into a usage error)."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return value
+        p.add_argument("--video-workers", dest="workers", type=argtypes.int_,
+                       action=argtypes.OldSpelling, use="--workers",
+                       help=argparse.SUPPRESS)  # fmt: skip
 
 
 def _add_scenario_args(p: argparse.ArgumentParser) -> None:
@@ -306,7 +258,7 @@ def _parser_run(sub) -> None:
     )
     p.add_argument(
         "--record-every",
-        type=_positive_int,
+        type=argtypes.positive_int,
         default=None,
         metavar="K",
         help="keep one sample in K physics steps (default: every step, or as few as keep the "
@@ -369,8 +321,8 @@ def _parser_compare(sub) -> None:
     p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override, repeatable"
     )
-    p.add_argument("--width", type=_int, default=1280, help="[px], multiple of 16")
-    p.add_argument("--height", type=_int, default=720, help="[px], multiple of 16")
+    p.add_argument("--width", type=argtypes.int_, default=1280, help="[px], multiple of 16")
+    p.add_argument("--height", type=argtypes.int_, default=720, help="[px], multiple of 16")
     p.add_argument("--fps", type=float, default=30.0, help="frames per video second")
     _add_video_view_args(p)
     p.add_argument("--no-strip", action="store_true", help="no plot strip under the grid")
@@ -414,14 +366,16 @@ def _parser_env(sub) -> None:
     )
     p.add_argument("scenario", nargs="?", help="bundled name or .toml file (default paper)")
     p.add_argument("task", choices=["aggregation", "formation", "target_deployment"])
-    p.add_argument("--scenario", dest="scenario_option", action=_OldSpelling,
+    p.add_argument("--scenario", dest="scenario_option", action=argtypes.OldSpelling,
                    use="the positional SCENARIO: mjswarm env SCENARIO TASK",
                    help=argparse.SUPPRESS)  # fmt: skip
     p.add_argument("--control", choices=["velocity", "force"], default="velocity",
                    help="action: reference velocity (default) or force per robot")  # fmt: skip
     step_help = "control step [s], a whole multiple of the physics step (default 0.05)"
     p.add_argument("--control-timestep", type=float, metavar="S", help=step_help)
-    p.add_argument("--episodes", type=_positive_int, default=1, metavar="K", help="(default 1)")
+    p.add_argument(
+        "--episodes", type=argtypes.positive_int, default=1, metavar="K", help="(default 1)"
+    )
     p.add_argument("--viewer", action="store_true", help="open dm_control.viewer (needs a display)")
     p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override, repeatable"

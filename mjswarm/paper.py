@@ -18,6 +18,7 @@ never leaves a half-written file under its final name; finished runs are cached 
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os

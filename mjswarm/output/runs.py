@@ -100,7 +100,7 @@ def run_with_outputs(base: Scenario, opts: RunOutputs, *, compare: str | None = 
         OutputError: an output or observer failed after every run finished (its line; the
             lines of earlier failures are printed first).
     """
-    from mjswarm.studies.run import check_memory, default_record_every
+    from mjswarm.studies.memory import check_memory, default_record_every
 
     runs = [(base.controller.kind if not compare else None, base)]
     if compare:

@@ -14,8 +14,10 @@ from mjswarm.scenarios.config import ConfigError
 from mjswarm.sim import samples
 from mjswarm.sim.model import build_model
 from mjswarm.sim.simulation import CHUNK_FLOATS, recording_bytes
+from mjswarm.studies import memory
 from mjswarm.studies import run as study
-from mjswarm.studies.run import check_memory, make_simulation
+from mjswarm.studies.memory import check_memory
+from mjswarm.studies.run import make_simulation
 
 N = 40  # robots: big enough that a per-step buffer of N floats would show
 
@@ -92,7 +94,7 @@ def test_paper_run_fits_and_a_tiny_memory_refuses_it_with_the_smallest_record_ev
     text = str(e.value)
     assert "\n" not in text and "record_every = 1 keeps 80001 samples of 3 robots" in text
     k = int(text.rsplit("--record-every ", 1)[1].rstrip(")"))
-    budget = study.MEMORY_HEADROOM * (need - 1)
+    budget = memory.MEMORY_HEADROOM * (need - 1)
     assert _independent_run_bytes(3, 80000, k) <= budget < _independent_run_bytes(3, 80000, k - 1)
     check_memory(scenario, k, available=need - 1)  # the suggestion is accepted
 
@@ -104,7 +106,7 @@ def test_no_record_every_fits_a_swarm_too_large_for_two_samples():
 
 
 def test_unreadable_meminfo_means_no_check(monkeypatch):
-    monkeypatch.setattr(study, "available_memory", lambda: None)
+    monkeypatch.setattr(memory, "available_memory", lambda: None)
     check_memory(grid_scenario(1000, duration=1000.0), 1)
 
 
@@ -136,7 +138,7 @@ def test_cli_refuses_a_run_whose_recording_exceeds_memory_before_building(
         raise AssertionError("the model was built before the memory check")
 
     monkeypatch.setattr(study, "build_model", no_build)
-    monkeypatch.setattr(study, "available_memory", lambda: 16 * 10**9)
+    monkeypatch.setattr(memory, "available_memory", lambda: 16 * 10**9)
     out = tmp_path / "out"
     rrd = tmp_path / "run.rrd"
     code = main(["run", str(path), "--set", "duration=1000", "--record-every", "1", "--quiet",
@@ -156,7 +158,7 @@ def test_cli_refuses_a_run_whose_recording_exceeds_memory_before_building(
 def test_the_default_stride_keeps_small_runs_whole_and_large_ones_under_budget():
     from mjswarm.scenarios import load_scenario
     from mjswarm.sim.simulation import recording_bytes
-    from mjswarm.studies.run import RECORDING_BUDGET, default_record_every
+    from mjswarm.studies.memory import RECORDING_BUDGET, default_record_every
 
     for name in ("paper", "swarm12"):
         assert default_record_every(load_scenario(name)) == 1

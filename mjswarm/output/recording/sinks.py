@@ -142,7 +142,8 @@ def _start_viewer() -> str:
 
 def _viewer_urls(connect: str | None, viewer: bool) -> list[str]:
     """The gRPC URLs to stream to: ``connect`` (checked to answer gRPC, over TLS for
-    ``rerun+https`` and ``rerun``) and a local viewer (this user's, reused, or spawned) if ``viewer``."""
+    ``rerun+https`` and ``rerun``) and a local viewer (this user's, reused, or spawned) if
+    ``viewer``."""
     urls: list[str] = []
     if connect is not None:
         url, host, port = _check_url(connect)
