@@ -64,9 +64,8 @@ def source(fields: tuple[kinds.Kind, ...], controllers: tuple[kinds.Kind, ...]) 
 
 def compiled_kinds() -> tuple[tuple[kinds.Kind, ...], tuple[kinds.Kind, ...]]:
     """The registered kinds with compiled kernels: ``(fields, controllers)``."""
-    return tuple(
-        tuple(k for k in kinds.registered(family) if k.compiled) for family in kinds.FAMILIES
-    )
+    families = ("field", "controller")  # a plant has no generated kernels (kinds.KERNELS)
+    return tuple(tuple(k for k in kinds.registered(f) if k.compiled) for f in families)
 
 
 SOURCE = ""  # the source bound now (refresh)

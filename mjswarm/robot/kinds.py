@@ -1,4 +1,4 @@
-"""The registry of kinds: every potential field and speed controller is one module that registers
+"""The registry of kinds: every potential field, speed controller and plant is one module that registers
 its name, its parameter dataclass and its kernels here, whether it ships with mjswarm or comes from
 a plugin (an entry point of group ``mjswarm.kinds``, a scenario's ``plugins``, ``--plugin`` or
 ``$MJSWARM_PLUGINS``). The contract a kind fulfils, with a walk-through: ``docs/extending.md``.
@@ -25,12 +25,18 @@ from mjswarm.robot.plugins import (  # noqa: F401 - part of the registry's inter
     plugin_path,
 )
 
-FAMILIES = ("field", "controller")
+FAMILIES = ("field", "controller", "plant")
 
 # What a kind of each family brings: its parameters' fields, their methods (the NumPy
 # reference) and the scalar kernels of the compiled law, with their signatures.
-PARAMS = {"field": ("kind", "sensing_range", "d_lim_obstacle"), "controller": ("kind",)}
-METHODS = {"field": ("reference",), "controller": ("initial_state", "force")}
+# A plant brings the point-mass words of the compiled law (``pack``) and no generated kernels:
+# the drive of a wheeled plant is its own branch of the C callbacks (mjswarm.robot.wheels).
+PARAMS = {
+    "field": ("kind", "sensing_range", "d_lim_obstacle"),
+    "controller": ("kind",),
+    "plant": ("kind", "mass", "radius", "friction", "max_force", "max_speed", "speed_limit"),
+}
+METHODS = {"field": ("reference",), "controller": ("initial_state", "force"), "plant": ("pack",)}
 KERNELS = {
     "field": {
         "target_gain": "(d, p) -> (g, dg)",
@@ -38,15 +44,16 @@ KERNELS = {
         "neighbour_gain": "(d, p) -> (g, dg)",
     },
     "controller": {"force": "(vx, vy, rx, ry, dx, dy, state, pending, i, dt, p) -> (ux, uy)"},
+    "plant": {},
 }
 
 
 @dataclass(frozen=True)
 class Kind:
-    """One registered field or controller.
+    """One registered field, controller or plant.
 
     Attributes:
-        family: ``"field"`` or ``"controller"``.
+        family: ``"field"``, ``"controller"`` or ``"plant"``.
         name: the ``kind`` key of its scenario section (``"elkilany2020"``, ``"pid"``).
         params: the frozen parameter dataclass (the scenario section); ``params()`` is the default.
         summary: one line for ``--help`` and reports.

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjswarm.checks import ConfigError
-from mjswarm.robot import kinds
+from mjswarm.robot import kinds, wheels
 from mjswarm.robot.imperfection import Imperfection
 from mjswarm.robot.plant import Plant
 
@@ -46,7 +46,7 @@ class Law:
     Args:
         field, controller: registered kinds' parameters (e.g. ``fields.Elkilany2020()``,
             ``controllers.PID()``), both with compiled kernels (:func:`compiled`).
-        plant: the robots' plant; d_des: the formation's desired distance [m].
+        plant: the robots' plant (a registered plant kind); d_des: the formation's desired distance [m].
         target: (2,) target [m]; obstacles: (M, 2) obstacles [m].
         imperfection: the imperfect world
             (:class:`mjswarm.robot.imperfection.Imperfection`), ``None`` for a perfect one.
@@ -65,6 +65,9 @@ class Law:
         self.target = np.array(target, dtype=float).reshape(2)
         self.obstacles = np.array(obstacles, dtype=float).reshape(-1, 2)
         self.imperfection = imperfection
+        self.plant = plant
+        words = getattr(plant, "wheel_words", None)  # a wheeled plant: mjswarm.robot.wheels
+        self.wheels = None if words is None else wheels.Block(words())
 
     @classmethod
     def of(cls, scenario) -> Law:

@@ -67,6 +67,7 @@ USER = 25  # words 25..31 belong to the simulation (recording buffer, sample cou
 # words 32..35 are the cell grids' (mjswarm.robot.grid: OFF_GRID, BUCKETS, O_BUCKETS, CELL)
 SOURCE, OFF_HELD = 36, 37  # where v_ref comes from (below) and the held array (N, 4)
 IMPERFECT = 38  # the imperfect world's block (mjswarm.robot.impaired), 0 for a perfect one
+PLANT = 39  # the wheels' block (mjswarm.robot.wheels), 0 for the point mass
 HEADER = 40
 
 # --- the source of v_ref (header word SOURCE), for the environment and the step study --------
@@ -86,11 +87,13 @@ def layout(
     n_ctrl_p: int,
     sensing_range: float = math.inf,
     imperfect: int = 0,
+    wheels: int = 0,
 ):
     """``(offsets, size)``: the offsets of the arrays after the header and the total size of the
     world's memory in float64 words. A finite ``sensing_range`` [m] adds the robots' grid (bucket
     heads, ``next``, cells (N, 2)) and, from :data:`OBSTACLE_GRID_MIN` obstacles on, the
-    obstacles' grid (the same three arrays); ``imperfect`` words the imperfect world's block."""
+    obstacles' grid (the same three arrays); ``imperfect`` words the imperfect world's block,
+    ``wheels`` the wheeled plant's (:mod:`mjswarm.robot.wheels`)."""
     grid = math.isfinite(sensing_range)
     obstacle_grid = grid and n_obstacles >= OBSTACLE_GRID_MIN
     n, m = n_robots, n_obstacles
@@ -112,6 +115,7 @@ def layout(
         ("o_cell", 2 * m if obstacle_grid else 0),
         ("held", 4 * n),
         ("imperfect", imperfect),
+        ("wheels", wheels),
     ):
         offsets[name] = at
         at += size
@@ -123,8 +127,9 @@ def layout_of(law, n_robots: int):
     field_p, ctrl_p, _ = law.packed
     state_rows = law.initial_state(n_robots).shape[0]
     imperfect = law.imperfection.size() if law.imperfection is not None else 0
+    wheels = law.wheels.size(n_robots) if law.wheels is not None else 0
     return layout(n_robots, len(law.obstacles), state_rows, len(field_p), len(ctrl_p),
-                  law.sensing_range, imperfect)  # fmt: skip
+                  law.sensing_range, imperfect, wheels)  # fmt: skip
 
 
 def size(law, n_robots: int) -> int:
@@ -174,6 +179,9 @@ def write(ud: np.ndarray, law, n_robots: int, dt: float) -> None:
     if law.imperfection is not None:
         ud[IMPERFECT] = o["imperfect"]
         law.imperfection.write(ud[o["imperfect"] :])
+    if law.wheels is not None:
+        ud[PLANT] = o["wheels"]
+        law.wheels.write(ud[o["wheels"] : words])
     ud[MAGIC] = MAGIC_VALUE
 
 

@@ -16,7 +16,8 @@
 
 All functions take ``(N, 2)`` arrays and float scalars and allocate their result, so the same
 source can be compiled (numba) for C callbacks. :class:`Plant` holds the parameters (the
-scenario's ``[plant]`` section).
+scenario's ``[plant]`` section, ``kind = "point_mass"``, registered by
+:mod:`mjswarm.robot.plants.point_mass`).
 """
 
 from __future__ import annotations
@@ -25,13 +26,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjswarm.checks import ConfigError, number
+from mjswarm.checks import ConfigError, choice, number
 
 
 @dataclass(frozen=True)
 class Plant:
     """The robot of eq. (1): ``m dv/dt = u - c |v| v`` with force and speed limits."""
 
+    kind: str = "point_mass"
     mass: float = 1.0  # [kg]
     friction: float = 0.01  # c [N s^2/m^2]; k = c |v| (Assumption I: k = |v|/100)
     max_force: float = 15.0  # [N], norm of the 2-D force (Assumption II)
@@ -40,6 +42,7 @@ class Plant:
     radius: float = 0.2  # [m] collision sphere of a robot
 
     def __post_init__(self) -> None:
+        choice("plant.kind", self.kind, ("point_mass",))
         for key in ("mass", "friction", "max_force", "max_speed", "radius"):
             strict = key != "friction"
             value = number(f"plant.{key}", getattr(self, key), low=0.0, strict=strict)

@@ -163,7 +163,7 @@ class Scenario:
     timestep: float = 0.001  # [s]
     seed: int = 0
     robots: Robots = dataclasses.field(default_factory=Robots)
-    plant: Plant = dataclasses.field(default_factory=Plant)
+    plant: Any = dataclasses.field(default_factory=Plant)  # a registered plant kind
     target: Target = dataclasses.field(default_factory=Target)
     obstacles: tuple[Obstacle, ...] = (Obstacle(),)
     formation: Formation = dataclasses.field(default_factory=Formation)
@@ -311,10 +311,9 @@ def _check_geometry(s: Scenario) -> None:
 
 # --- loading -----------------------------------------------------------------------------------
 
-DEFAULT_KINDS = {"field": Elkilany2020().kind, "controller": PID().kind}
+DEFAULT_KINDS = {"field": Elkilany2020().kind, "controller": PID().kind, "plant": Plant().kind}
 _SECTIONS = {
     "robots": Robots,
-    "plant": Plant,
     "target": Target,
     "formation": Formation,
     "sensing": Sensing,
@@ -447,6 +446,8 @@ def scenario_to_dict(s: Scenario) -> dict[str, Any]:
     for section in ("sensing", "actuation", "faults"):  # a perfect world's files stay as before
         if getattr(s, section) == type(getattr(s, section))():
             del data[section]
+    if data["plant"]["kind"] == Plant().kind:  # so do the point mass's
+        del data["plant"]["kind"]
     if s.robots.count:  # the positions follow from count, region, min_spacing and seed
         del data["robots"]["initial"]
     return data

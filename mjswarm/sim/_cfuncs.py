@@ -12,7 +12,7 @@ import numba
 from numba import carray, types
 from numba.core.extending import intrinsic
 
-from mjswarm.robot import onboard
+from mjswarm.robot import onboard, wheels
 from mjswarm.sim import offsets, samples
 
 _O = offsets.offsets()
@@ -86,12 +86,31 @@ def _record(ud, d, t, pos, vel, n):
             buf[at + 6 * n + 2 * i + a] = ud[u_last + 2 * i + a]
     at += 8 * n
     ncon = carray(_i32(d + NCON), 1)[0]
-    buf[at] = ncon
     contacts = _address(d, CONTACT)
-    for c in range(min(ncon, CONTACTS)):
-        buf[at + 1 + 2 * c] = carray(_i32(contacts + c * STRIDE + GEOM1), 1)[0]
-        buf[at + 2 + 2 * c] = carray(_i32(contacts + c * STRIDE + GEOM2), 1)[0]
+    kept = 0  # contacts with the floor (geom 0: wheels, casters) are not collisions
+    for c in range(ncon):
+        g1 = carray(_i32(contacts + c * STRIDE + GEOM1), 1)[0]
+        g2 = carray(_i32(contacts + c * STRIDE + GEOM2), 1)[0]
+        if g1 == samples.FLOOR or g2 == samples.FLOOR:
+            continue
+        if kept < CONTACTS:
+            buf[at + 1 + 2 * kept] = g1
+            buf[at + 2 + 2 * kept] = g2
+        kept += 1
+    buf[at] = kept
     buf[0] = row + 1
+
+
+@numba.njit(cache=True)
+def _control_wheels(ud, d, n):
+    """The control call of a wheeled world (free joints and wheel hinges per robot)."""
+    qpos = carray(_f64(_address(d, QPOS)), wheels.NQ * n)
+    qvel = carray(_f64(_address(d, QVEL)), wheels.NV * n)
+    ctrl = carray(_f64(_address(d, CTRL)), 2 * n)
+    t = carray(_f64(d + TIME), 1)[0]
+    if wheels.control(ud, t, qpos, qvel, ctrl):
+        _, centre, cvel, _, _, _ = wheels.arrays(ud, n)
+        _record(ud, d, t, centre, cvel, n)
 
 
 @numba.cfunc(types.void(types.intp, types.intp), cache=True, error_model="numpy")
@@ -100,6 +119,9 @@ def control(m, d):
     if ud.size == 0:
         return
     n = int(ud[onboard.N])
+    if ud[onboard.PLANT] > 0.0:  # a wheeled plant: mjswarm.robot.wheels
+        _control_wheels(ud, d, n)
+        return
     pos = carray(_f64(_address(d, QPOS)), (n, 2))
     vel = carray(_f64(_address(d, QVEL)), (n, 2))
     ctrl = carray(_f64(_address(d, CTRL)), 2 * n)
@@ -108,12 +130,17 @@ def control(m, d):
         _record(ud, d, t, pos, vel, n)
 
 
+
 @numba.cfunc(types.void(types.intp, types.intp), cache=True, error_model="numpy")
 def passive(m, d):
     ud = _userdata(d)
     if ud.size == 0:
         return
     n = int(ud[onboard.N])
+    if ud[onboard.PLANT] > 0.0:  # a wheeled plant: the chassis drag
+        qvel = carray(_f64(_address(d, QVEL)), wheels.NV * n)
+        wheels.friction(ud, qvel, carray(_f64(_address(d, QFRC)), wheels.NV * n))
+        return
     vel = carray(_f64(_address(d, QVEL)), (n, 2))
     onboard.friction(ud, vel, carray(_f64(_address(d, QFRC)), 2 * n))
 

@@ -22,8 +22,10 @@ from mjswarm import palette
 from mjswarm.robot import law as robot_law
 from mjswarm.robot import onboard
 from mjswarm.scenarios.config import Scenario
+from mjswarm.sim import wheeled_model
 from mjswarm.sim.callbacks import lifted_for_compile
 from mjswarm.sim.replicate import Template
+from mjswarm.sim.wheels import is_wheeled
 
 KEYFRAME = "initial"
 
@@ -64,13 +66,17 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     floor = arena.geom("floor")  # a plane collides everywhere but is drawn within its size
     floor.size[:2] = max(floor.size[0], floor_half_size(scenario))
     world = arena.worldbody
-    robot = mujoco.MjSpec.from_file(model_path("robot.xml"))
-    robot.body("base").mass = scenario.plant.mass
-    robot.geom("shell").size[0] = scenario.plant.radius
-    robot.body("base").pos[2] = scenario.plant.radius
-    lim = scenario.plant.max_force
-    for name in ("fx", "fy"):
-        robot.actuator(name).ctrlrange = [-lim, lim]
+    # --- the robot fragment of the plant kind (wheels: mjswarm.sim.wheeled_model) ---
+    if is_wheeled(scenario.plant):
+        robot = wheeled_model.robot_spec(scenario.plant, model_path("diff_drive.xml"))
+    else:
+        robot = mujoco.MjSpec.from_file(model_path("robot.xml"))
+        robot.body("base").mass = scenario.plant.mass
+        robot.geom("shell").size[0] = scenario.plant.radius
+        robot.body("base").pos[2] = scenario.plant.radius
+        lim = scenario.plant.max_force
+        for name in ("fx", "fy"):
+            robot.actuator(name).ctrlrange = [-lim, lim]
     robot_template = Template(robot)
     for i in range(scenario.n_robots):
         made = robot_template.add(arena, world, f"robot{i}/")
@@ -92,7 +98,11 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
 
     arena.nuserdata = userdata_size(scenario)
     qpos = np.asarray(scenario.robots.initial, dtype=float).ravel()
-    arena.add_key(name=KEYFRAME, qpos=qpos, qvel=np.zeros_like(qpos), ctrl=np.zeros_like(qpos))
+    qvel, ctrl = np.zeros_like(qpos), np.zeros_like(qpos)
+    if is_wheeled(scenario.plant):  # free joint + two wheel angles per robot
+        qpos = wheeled_model.keyframe_qpos(scenario.plant, scenario.robots.initial)
+        qvel = np.zeros(8 * scenario.n_robots)
+    arena.add_key(name=KEYFRAME, qpos=qpos, qvel=qvel, ctrl=ctrl)
     return arena
 
 

@@ -17,6 +17,7 @@ from mjswarm.robot import onboard
 # buffer's address and rows, keep one sample in EVERY, the sample counter, the memory's size
 BUF_ADDR, BUF_ROWS, EVERY, SAMPLE, SIZE = (onboard.USER + k for k in range(5))
 CONTACTS = 8  # contact pairs kept per recorded sample (onsets are logged from them)
+FLOOR = 0  # the floor's geom id (the arena's first geom): its contacts are not collisions
 DIVERGENCE_LIMIT = 1e6  # [m], [m/s]: a robot farther or faster than this has diverged
 BAD_STATE = (  # MuJoCo warnings after which it silently resets the state or zeroes controls
     int(mujoco.mjtWarning.mjWARN_BADQPOS),
@@ -90,7 +91,8 @@ def new_buffer(rows: int, n_robots: int) -> np.ndarray:
 
 def write_row(buf: np.ndarray, n: int, t, pos, vel, v_ref, u, ncon: int, geoms) -> bool:
     """Append one sample to ``buf`` (the Python callbacks' twin of the compiled recorder);
-    ``geoms`` is a sequence of (geom1, geom2). False when the buffer is full."""
+    ``geoms`` is a sequence of (geom1, geom2), without the floor's. False when the buffer is
+    full."""
     width = row_width(n)
     row = int(buf[0])
     if 1 + (row + 1) * width > buf.size:
@@ -106,6 +108,12 @@ def write_row(buf: np.ndarray, n: int, t, pos, vel, v_ref, u, ncon: int, geoms) 
         r[2 + 8 * n + 2 * c], r[3 + 8 * n + 2 * c] = g1, g2
     buf[0] = row + 1
     return True
+
+
+def collisions(d: mujoco.MjData) -> list[tuple[int, int]]:
+    """The contacts of ``d`` as (geom1, geom2), without the floor's (wheels, casters)."""
+    g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
+    return [(a, b) for a, b in zip(g1, g2, strict=True) if a != FLOOR and b != FLOOR]
 
 
 def read_rows(buf: np.ndarray, n: int) -> dict[str, np.ndarray]:

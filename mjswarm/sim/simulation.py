@@ -35,7 +35,7 @@ import numpy as np
 from mjswarm.robot import law as robot_law
 from mjswarm.robot.controllers.common import SpeedController
 from mjswarm.robot.plant import Plant, drive_force, friction_force
-from mjswarm.sim import engine, samples
+from mjswarm.sim import engine, samples, wheels
 from mjswarm.sim.callbacks import MUJOCO_WARNINGS, installed_callbacks
 from mjswarm.sim.model import initial_data
 from mjswarm.sim.trajectory import SimulationError, Trajectory
@@ -160,9 +160,9 @@ class PythonWorld:
         d.ctrl[:] = self.u.ravel()
         if new:
             if self.sample % self.every == 0:
-                geoms = list(zip(d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon], strict=True))
-                samples.write_row(self.buffer, n, d.time, pos, vel, self.v_ref, self.u, d.ncon,
-                                  geoms)  # fmt: skip
+                geoms = samples.collisions(d)
+                samples.write_row(self.buffer, n, d.time, pos, vel, self.v_ref, self.u,
+                                  len(geoms), geoms)  # fmt: skip
             self.sample += 1
 
     def passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
@@ -249,6 +249,8 @@ class Simulation:
         options = {"rows": self.chunk, "record_every": self.record_every}
         if self.compiled:
             return engine.World(*args, **options)
+        if wheels.is_wheeled(getattr(self.law, "plant", None)):
+            return wheels.WheeledWorld(*args, **options)
         return PythonWorld(*args, **options)
 
     def run(self, *, install_callbacks: bool = True) -> Trajectory:
