@@ -2,8 +2,8 @@
      hinge joints (torque motors [N m]) and two frictionless casters. Lengths in metres; the
      builder (mjswarm.sim.wheeled_model) sets every size, mass and limit from the scenario's
      [plant]. The chassis's centre of mass lies below the axle's midpoint (the body's origin),
-     so the rolling robot's forward and turning motions decouple and the wheels carry its
-     weight (the casters, just clear of the floor, stop it pitching). Positive wheel speeds roll it
+     so the rolling robot's forward and turning motions decouple; the casters touch the floor
+     (they stop it swinging in pitch) but, softer than the tyres, carry little of its weight. Positive wheel speeds roll it
      forward (+x of the body). Drag (-c |v| v) is applied by mjcb_passive, not modelled here. -->
 <mujoco model="diff_drive">
   <default>
@@ -11,7 +11,8 @@
       <geom contype="0" conaffinity="0" group="1"/>
     </default>
     <!-- a tyre is a thin ellipsoid: one contact point, so turning in place does not scrub (a
-         cylinder touches at both rim edges, which slip against each other) -->
+         cylinder touches at both rim edges, which slip against each other); a stiff contact
+         (solref 6 ms) so that it sinks 0.05 mm, not 0.2, and rolls on its nominal radius -->
     <!-- floor contacts only (contype 1 meets the floor's conaffinity 1, nothing else);
          priority 1: these geoms' condim and friction win over the floor's -->
     <default class="rolling">
@@ -26,21 +27,23 @@
             conaffinity="2" rgba="0.2 0.4 0.8 1"/>
       <geom name="nose" class="marker" type="box" size="0.09 0.02 0.051" pos="0.1 0 0.01"
             rgba="1 1 1 1"/>
-      <geom name="caster_front" class="rolling" type="sphere" size="0.025" pos="0.12 0 -0.024"
+      <geom name="caster_front" class="rolling" type="sphere" size="0.025" pos="0.12 0 -0.025"
             condim="1" friction="0 0 0"/>
-      <geom name="caster_back" class="rolling" type="sphere" size="0.025" pos="-0.12 0 -0.024"
+      <geom name="caster_back" class="rolling" type="sphere" size="0.025" pos="-0.12 0 -0.025"
             condim="1" friction="0 0 0"/>
       <body name="wheel_left" pos="0 0.15 0">
         <joint name="left" type="hinge" axis="0 1 0" damping="0" armature="0"/>
         <inertial pos="0 0 0" mass="0.05" diaginertia="3.29e-5 6.25e-5 3.29e-5"/>
         <geom name="tyre_left" class="rolling" type="ellipsoid" size="0.05 0.05 0.01" zaxis="0 1 0"
-              condim="3" friction="1 0.005 0.0001" rgba="0.15 0.15 0.15 1"/>
+              condim="3" friction="1 0.005 0.0001" solref="0.006 1"
+              rgba="0.15 0.15 0.15 1"/>
       </body>
       <body name="wheel_right" pos="0 -0.15 0">
         <joint name="right" type="hinge" axis="0 1 0" damping="0" armature="0"/>
         <inertial pos="0 0 0" mass="0.05" diaginertia="3.29e-5 6.25e-5 3.29e-5"/>
         <geom name="tyre_right" class="rolling" type="ellipsoid" size="0.05 0.05 0.01" zaxis="0 1 0"
-              condim="3" friction="1 0.005 0.0001" rgba="0.15 0.15 0.15 1"/>
+              condim="3" friction="1 0.005 0.0001" solref="0.006 1"
+              rgba="0.15 0.15 0.15 1"/>
       </body>
     </body>
   </worldbody>

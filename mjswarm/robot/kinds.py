@@ -1,7 +1,8 @@
-"""The registry of kinds: every potential field, speed controller and plant is one module that registers
-its name, its parameter dataclass and its kernels here, whether it ships with mjswarm or comes from
-a plugin (an entry point of group ``mjswarm.kinds``, a scenario's ``plugins``, ``--plugin`` or
-``$MJSWARM_PLUGINS``). The contract a kind fulfils, with a walk-through: ``docs/extending.md``.
+"""The registry of kinds: every potential field, speed controller and plant is one module that
+registers its name, its parameter dataclass and its kernels here, whether it ships with mjswarm
+or comes from a plugin (an entry point of group ``mjswarm.kinds``, a scenario's ``plugins``,
+``--plugin`` or ``$MJSWARM_PLUGINS``). The contract a kind fulfils, with a walk-through:
+``docs/extending.md``.
 
 The built-in kinds register themselves when :mod:`mjswarm.robot` is imported, plugins when
 :mod:`mjswarm.robot.plugins` imports them (the first time the registry is read, for entry

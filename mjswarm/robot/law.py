@@ -46,7 +46,8 @@ class Law:
     Args:
         field, controller: registered kinds' parameters (e.g. ``fields.Elkilany2020()``,
             ``controllers.PID()``), both with compiled kernels (:func:`compiled`).
-        plant: the robots' plant (a registered plant kind); d_des: the formation's desired distance [m].
+        plant: the robots' plant (a registered plant kind).
+        d_des: the formation's desired distance [m].
         target: (2,) target [m]; obstacles: (M, 2) obstacles [m].
         imperfection: the imperfect world
             (:class:`mjswarm.robot.imperfection.Imperfection`), ``None`` for a perfect one.

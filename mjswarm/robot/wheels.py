@@ -93,15 +93,15 @@ def control(ud, t, qpos, qvel, ctrl):
     recorder, are the block's second and third arrays)."""
     n = int(ud[onboard.N])
     p, centre, cvel, point, pvel, force = arrays(ud, n)
-    l, dt = p[L], ud[onboard.DT]
+    ahead, dt = p[L], ud[onboard.DT]
     for i in range(n):
         q, v = NQ * i, NV * i
         th = heading_of(qpos[q + 3], qpos[q + 4], qpos[q + 5], qpos[q + 6])
         c, s, om = math.cos(th), math.sin(th), qvel[v + 5]
         centre[i, 0], centre[i, 1] = qpos[q], qpos[q + 1]
         cvel[i, 0], cvel[i, 1] = qvel[v], qvel[v + 1]
-        point[i, 0], point[i, 1] = qpos[q] + l * c, qpos[q + 1] + l * s
-        pvel[i, 0], pvel[i, 1] = qvel[v] - l * om * s, qvel[v + 1] + l * om * c
+        point[i, 0], point[i, 1] = qpos[q] + ahead * c, qpos[q + 1] + ahead * s
+        pvel[i, 0], pvel[i, 1] = qvel[v] - ahead * om * s, qvel[v + 1] + ahead * om * c
     source = int(ud[onboard.SOURCE])
     if source >= SOURCE_WHEELS:
         return _held(ud, t, qvel, ctrl, p, n, source)
@@ -112,8 +112,8 @@ def control(ud, t, qpos, qvel, ctrl):
         c, s, om = math.cos(th), math.sin(th), qvel[v + 5]
         ux, uy = force[i, 0], force[i, 1]
         fwd = c * qvel[v] + s * qvel[v + 1]
-        a_f = (c * ux + s * uy) / p[MASS] + l * om * om
-        a_t = ((-s * ux + c * uy) / p[MASS] - fwd * om) / l
+        a_f = (c * ux + s * uy) / p[MASS] + ahead * om * om
+        a_t = ((-s * ux + c * uy) / p[MASS] - fwd * om) / ahead
         a_t = min(max(a_t, (-p[TURN_MAX] - om) / dt), (p[TURN_MAX] - om) / dt)
         f, torque = p[M_EFF] * a_f, p[J_EFF] * a_t
         left = p[R] * (f / 2.0 - torque / p[B])

@@ -130,7 +130,6 @@ def control(m, d):
         _record(ud, d, t, pos, vel, n)
 
 
-
 @numba.cfunc(types.void(types.intp, types.intp), cache=True, error_model="numpy")
 def passive(m, d):
     ud = _userdata(d)

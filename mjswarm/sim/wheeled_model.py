@@ -12,7 +12,6 @@ import numpy as np
 from mjswarm.robot.plants.diff_drive import CHASSIS_HEIGHT, CLEARANCE, DiffDrive
 
 COM_DROP = 0.8  # the chassis's centre of mass lies this many wheel radii below the axle [-]
-CASTER_GAP = 0.02  # the casters clear the floor by this many wheel radii when level [-]
 
 
 def robot_spec(plant: DiffDrive, path: str) -> mujoco.MjSpec:
@@ -37,7 +36,7 @@ def robot_spec(plant: DiffDrive, path: str) -> mujoco.MjSpec:
     for name, sign in (("caster_front", 1.0), ("caster_back", -1.0)):
         g = spec.geom(name)
         g.size[0] = caster
-        g.pos = [sign * 0.6 * big_r, 0.0, -r + caster + CASTER_GAP * r]
+        g.pos = [sign * 0.6 * big_r, 0.0, -r + caster]
     spin, across = m_w * r * r / 2, m_w * (3 * r * r + w * w) / 12
     for side, sign in (("left", 1.0), ("right", -1.0)):
         wheel = spec.body(f"wheel_{side}")

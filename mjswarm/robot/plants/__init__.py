@@ -2,7 +2,7 @@
 ``"plant"``): :mod:`~mjswarm.robot.plants.point_mass` (the paper's eq. 1, the default) and
 :mod:`~mjswarm.robot.plants.diff_drive` (two driven wheels on MuJoCo contacts)."""
 
-from mjswarm.robot.plants import diff_drive, point_mass  # noqa: F401 - each registers itself
+from mjswarm.robot.plants import point_mass, diff_drive  # noqa: F401, I001 - the default first
 from mjswarm.robot.plants.diff_drive import DiffDrive
 from mjswarm.robot.plant import Plant
 

@@ -26,7 +26,7 @@ import numpy as np
 from mjswarm.checks import ConfigError, choice, number
 from mjswarm.robot.kinds import Kind, register
 
-NAME = "diff_drive"
+NAME, EPUCK = "diff_drive", "epuck"
 NQ, NV = 9, 8  # qpos / qvel words per robot: free joint (7 / 6), left and right wheel hinges
 TAPER = 0.05  # a wheel's drive torque falls linearly to 0 over the last 5 % of max_wheel_speed
 CHASSIS_HEIGHT = 0.5  # the chassis cylinder's height / its radius [-]
@@ -38,28 +38,29 @@ WORDS = 10
 
 @dataclass(frozen=True)
 class DiffDrive:
-    """A two-wheeled robot (defaults: the paper's 1 kg, 0.2 m robot on 5 cm wheels)."""
+    """A two-wheeled robot (defaults: the paper's 1 kg, 0.2 m robot on 5 cm wheels, at up to
+    5 m/s and one turn a second; the paper's 25 m/s would be 500 body lengths a second)."""
 
     kind: str = NAME
     mass: float = 1.0  # [kg] the whole robot, wheels included
     friction: float = 0.01  # c [N s^2/m^2] of the chassis drag -c |v| v (Assumption I)
     radius: float = 0.2  # [m] the chassis cylinder (collisions, metrics)
     max_force: float = 15.0  # [N] the controller's command at the point ahead, norm
-    max_speed: float = 25.0  # [m/s] the field's reference speed (and the point's governor)
+    max_speed: float = 5.0  # [m/s] the field's reference speed (and the point's governor)
     speed_limit: bool = True  # govern the point's command as the point mass's drive does
     wheel_radius: float = 0.05  # r [m]
     axle: float = 0.3  # b [m], between the wheels' mid-planes
     wheel_width: float = 0.02  # [m]
     wheel_mass: float = 0.05  # [kg] each (solid discs)
     wheel_torque: float = 0.2  # [N m] each motor's limit
-    max_wheel_speed: float = 500.0  # [rad/s]
+    max_wheel_speed: float = 105.0  # [rad/s] (r * 105 = 5.25 m/s)
     wheel_friction: float = 1.0  # [-] wheel-floor sliding friction (MuJoCo contact)
     projection: float = 0.1  # l [m], the point ahead of the axle that the field drives
-    max_turn_rate: float = math.inf  # [rad/s] |w| is governed to this (si_to_uni's limit)
+    max_turn_rate: float = 2 * math.pi  # [rad/s] |w| is governed to this (si_to_uni's limit)
     wheel_gain: float = 0.2  # [N m s/rad] the wheel speed loop of the wheel and (v, w) modes
 
     def __post_init__(self) -> None:
-        choice("plant.kind", self.kind, (NAME,))
+        choice("plant.kind", self.kind, (EPUCK if type(self) is EPuck else NAME,))
         for key in ("mass", "radius", "max_force", "max_speed", "wheel_radius", "axle",
                     "wheel_width", "wheel_mass", "wheel_torque", "max_wheel_speed",
                     "projection", "max_turn_rate", "wheel_gain"):  # fmt: skip
@@ -75,8 +76,10 @@ class DiffDrive:
             raise ConfigError(f"plant.wheel_mass = {self.wheel_mass:g} kg: two wheels must weigh "
                               f"less than plant.mass = {self.mass:g} kg")  # fmt: skip
         if self.axle / 2 + self.wheel_width / 2 > self.radius:
-            raise ConfigError(f"plant.axle = {self.axle:g} m: the wheels must fit in the chassis "
-                              f"(axle / 2 + wheel_width / 2 <= plant.radius = {self.radius:g} m)")
+            raise ConfigError(
+                f"plant.axle = {self.axle:g} m: the wheels must fit in the chassis "
+                f"(axle / 2 + wheel_width / 2 <= plant.radius = {self.radius:g} m)"
+            )
         if self.projection >= self.radius:
             raise ConfigError(f"plant.projection = {self.projection:g} m must be shorter than "
                               f"plant.radius = {self.radius:g} m (the point ahead lies on the "
@@ -131,19 +134,19 @@ def state(qpos: np.ndarray, qvel: np.ndarray, n: int) -> dict[str, np.ndarray]:
             "omega": v[:, 5].copy(), "wheels": v[:, 6:8].copy()}  # fmt: skip
 
 
-def point_ahead(centre, vel, heading, omega, l):
+def point_ahead(centre, vel, heading, omega, ahead):
     """The point ``l`` [m] ahead, ``p = c + l e``, and its velocity ``c' + l w e_n`` (N, 2)."""
     e = np.stack([np.cos(heading), np.sin(heading)], axis=1)
     e_n = np.stack([-e[:, 1], e[:, 0]], axis=1)
-    return centre + l * e, vel + (l * omega)[:, None] * e_n
+    return centre + ahead * e, vel + (ahead * omega)[:, None] * e_n
 
 
-def si_to_uni(vel, heading, l, max_turn_rate=math.inf):
+def si_to_uni(vel, heading, ahead, max_turn_rate=math.inf):
     """Robotarium's ``si_to_uni``: the forward speed ``v = e . vel`` [m/s] and turn rate
     ``w = (e_n . vel) / l`` [rad/s], clipped to ``max_turn_rate``, of a point velocity (N, 2)."""
     c, s = np.cos(heading), np.sin(heading)
     v = c * vel[:, 0] + s * vel[:, 1]
-    w = (-s * vel[:, 0] + c * vel[:, 1]) / l
+    w = (-s * vel[:, 0] + c * vel[:, 1]) / ahead
     return v, np.clip(w, -max_turn_rate, max_turn_rate)
 
 
@@ -170,9 +173,9 @@ def wheel_torques(u, heading, v, omega, wheels, dt, p):
             [rad/s]; dt: physics step [s]; p: :meth:`DiffDrive.wheel_words`.
     """
     c, s = np.cos(heading), np.sin(heading)
-    l = p[L]
-    a_f = (c * u[:, 0] + s * u[:, 1]) / p[MASS] + l * omega * omega
-    a_t = ((-s * u[:, 0] + c * u[:, 1]) / p[MASS] - v * omega) / l
+    ahead = p[L]
+    a_f = (c * u[:, 0] + s * u[:, 1]) / p[MASS] + ahead * omega * omega
+    a_t = ((-s * u[:, 0] + c * u[:, 1]) / p[MASS] - v * omega) / ahead
     a_t = np.clip(a_t, (-p[TURN_MAX] - omega) / dt, (p[TURN_MAX] - omega) / dt)
     force, torque = p[M_EFF] * a_f, p[J_EFF] * a_t
     tau = np.stack([p[R] * (force / 2 - torque / p[B]), p[R] * (force / 2 + torque / p[B])], 1)
@@ -203,10 +206,36 @@ KIND = register(
 )
 
 
-def epuck(**changes) -> DiffDrive:
-    """The e-puck (ARGoS ``dynamics2d_epuck_model.cpp``, Webots ``E-puck.proto``): 0.4 kg,
-    radius 0.035 m, axle 0.053 m, wheels of 0.0205 m at up to 6.28 rad/s (0.129 m/s)."""
-    values = dict(mass=0.4, radius=0.035, wheel_radius=0.0205, axle=0.053, wheel_width=0.01,
-                  wheel_mass=0.005, wheel_torque=0.02, max_wheel_speed=6.28, projection=0.015,
-                  max_force=1.5, max_speed=0.129, wheel_gain=0.02)  # fmt: skip
-    return DiffDrive(**{**values, **changes})
+@dataclass(frozen=True)
+class EPuck(DiffDrive):
+    """The e-puck preset, ``kind = "epuck"`` (ARGoS ``dynamics2d_epuck_model.cpp``, Webots
+    ``E-puck.proto``): 0.4 kg, radius 0.035 m, axle 0.053 m, wheels of 0.0205 m at up to
+    6.28 rad/s (0.129 m/s), 1.5 N; every key can still be changed."""
+
+    kind: str = EPUCK
+    mass: float = 0.4
+    radius: float = 0.035
+    max_force: float = 1.5  # ARGoS's max force
+    max_speed: float = 0.129  # r * 6.28
+    wheel_radius: float = 0.0205
+    axle: float = 0.053
+    wheel_width: float = 0.01
+    wheel_mass: float = 0.005  # Webots
+    wheel_torque: float = 0.02  # 2 tau / r = 1.95 N, half the tyres' grip (0.4 kg, mu = 1)
+    max_wheel_speed: float = 6.28
+    projection: float = 0.015
+    max_turn_rate: float = math.inf  # the wheels' own limit, 2 r 6.28 / b = 4.9 rad/s
+    wheel_gain: float = 0.02
+
+
+KIND_EPUCK = register(
+    Kind(
+        family="plant",
+        name=EPUCK,
+        params=EPuck,
+        summary="the e-puck: diff_drive with the published e-puck numbers",
+        doc="docs/plants/diff_drive.md",
+        pack=pack,
+        kernels={},
+    )
+)
