@@ -9,7 +9,8 @@ step:    µs per physics step of a full recorded run (callbacks installed: frict
          alpha-lattice, compiled only (model build outside the timed part); then the same
          Elkilany runs in a perfect and an imperfect world (every feature of docs/robustness.md
          on, sensors updated every step, and every 0.2 s), N = 300 and 1000, and their ratios
-         (aim <= 1.2).
+         (aim <= 1.2); then the wheeled plant (diff_drive) at N = 3, 100, 1000 against a bare
+         mj_step of the same wheeled model (aim <= 1.5), with robot-steps/s.
 plugin:  a field kind from outside the package (scripts/bench_kinds.py) against the built-in
          kind of the same equations, compiled, N = 3 (all pairs), 300 and 1000 (6 m range).
 compile: cold (empty cache) and warm compile of the C callbacks, each in a new process.
@@ -82,6 +83,48 @@ def bench_step(quick: bool) -> None:
         print(row)
     bench_step_range(quick)
     bench_step_imperfect(quick)
+    bench_step_wheels(quick)
+
+
+def bench_step_wheels(quick: bool) -> None:
+    """The compiled full run of the wheeled plant (diff_drive: free joints, wheel hinges, floor
+    contacts) against a bare ``mj_step`` of the same wheeled model: N = 3 (the paper's layout,
+    all pairs), 100 and 1000 (6 m sensing range, the lattice rows' spacing); best and worst
+    of 3 runs, and robot-steps per second of the best."""
+    from mjswarm.sim.engine import available
+    from mjswarm.studies.run import make_simulation
+
+    if not available():
+        return
+    print("diff_drive (wheels on contacts), compiled full run against a bare mj_step of the same")
+    print("wheeled model; [best, worst] of 3 runs")
+    print(f"{'N':>5} {'bare mj_step [us]':>18} {'numba [us]':>18} {'ratio':>6} "
+          f"{'robot-steps/s':>14}")  # fmt: skip
+    for n in (3, 100, 1000):
+        steps = {3: 20000, 100: 2000, 1000: 300}[n] // (4 if quick else 1)
+        duration = steps * 0.001
+        if n == 3:
+            scenario = with_changes(layout(3, 1, seed=1), [f"duration={duration}",
+                                                            "plant.kind=diff_drive"])  # fmt: skip
+        else:
+            half = 2.5 * n**0.5
+            scenario = load_scenario("swarm100", [
+                f"duration={duration}", "plant.kind=diff_drive", "field.sensing_range=6.0",
+                f"robots.count={n}", f"robots.region=[[{-half}, {-half}], [{half}, {half}]]",
+                "robots.min_spacing=2.0", "target.position=[0.0, 0.0]", "obstacles=[]",
+            ])  # fmt: skip
+        model = build_model(scenario)
+        bare = min(_bare_us(model, steps) for _ in range(3))
+        make_simulation(scenario, model=model, backend="numba")  # compile / load once
+        times = []
+        for _ in range(3):
+            sim = make_simulation(scenario, model=model, backend="numba")
+            start = time.perf_counter()
+            sim.run()
+            times.append(1e6 * (time.perf_counter() - start) / steps)
+        best, worst = min(times), max(times)
+        rate = n * 1e6 / best
+        print(f"{n:5d} {bare:18.2f} {best:8.2f}..{worst:8.2f} {best / bare:6.2f} {rate:14.3g}")
 
 
 # the range rows' fields: the alpha-lattice before issue 27 (the paper's equations, a = b = 5,
