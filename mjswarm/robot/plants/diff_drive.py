@@ -38,22 +38,22 @@ WORDS = 10
 
 @dataclass(frozen=True)
 class DiffDrive:
-    """A two-wheeled robot (defaults: the paper's 1 kg, 0.2 m robot on 5 cm wheels, at up to
-    5 m/s and one turn a second; the paper's 25 m/s would be 500 body lengths a second)."""
+    """A two-wheeled robot (defaults: the paper's 1 kg, 0.2 m robot on 5 cm wheels, commanded
+    up to 8 m/s on wheels that top out at 15 m/s; the paper's 25 m/s cannot turn on tyres)."""
 
     kind: str = NAME
     mass: float = 1.0  # [kg] the whole robot, wheels included
     friction: float = 0.01  # c [N s^2/m^2] of the chassis drag -c |v| v (Assumption I)
     radius: float = 0.2  # [m] the chassis cylinder (collisions, metrics)
     max_force: float = 15.0  # [N] the controller's command at the point ahead, norm
-    max_speed: float = 5.0  # [m/s] the field's reference speed (and the point's governor)
+    max_speed: float = 8.0  # [m/s] the field's reference speed (and the point's governor)
     speed_limit: bool = True  # govern the point's command as the point mass's drive does
     wheel_radius: float = 0.05  # r [m]
     axle: float = 0.3  # b [m], between the wheels' mid-planes
     wheel_width: float = 0.02  # [m]
     wheel_mass: float = 0.05  # [kg] each (solid discs)
     wheel_torque: float = 0.2  # [N m] each motor's limit
-    max_wheel_speed: float = 105.0  # [rad/s] (r * 105 = 5.25 m/s)
+    max_wheel_speed: float = 300.0  # [rad/s] (r * 300 = 15 m/s: room above max_speed to turn)
     wheel_friction: float = 1.0  # [-] wheel-floor sliding friction (MuJoCo contact)
     projection: float = 0.1  # l [m], the point ahead of the axle that the field drives
     max_turn_rate: float = 2 * math.pi  # [rad/s] |w| is governed to this (si_to_uni's limit)
