@@ -8,7 +8,10 @@ centres [m], their velocities [m/s], the points ahead [m], their velocities [m/s
 drive's forces at the points [N]. The field and the controller run unchanged through
 :func:`mjswarm.robot.onboard.step` on the points ahead; the held sources :data:`SOURCE_WHEELS`
 (rows: left and right wheel speeds [rad/s]) and :data:`SOURCE_UNICYCLE` (rows: ``v`` [m/s],
-``w`` [rad/s]) drive the wheel speed loop instead.
+``w`` [rad/s]) drive the wheel speed loop instead. One control call (``sim/_cfuncs.py``):
+:func:`sense`, then :func:`held` or the point mass's loop on the points ahead and
+:func:`torques`; the callback makes the block's arrays with ``carray``, as the point mass's, so
+that ``onboard.step`` compiles once for both plants.
 """
 
 from __future__ import annotations
@@ -86,14 +89,20 @@ def motor(tau, speed, tau_max, speed_max):
 
 
 @jit
-def control(ud, t, qpos, qvel, ctrl):
-    """One control call at time ``t`` [s] of a wheeled world: the points ahead from the state
-    (``qpos`` (9N,), ``qvel`` (8N,)), the point mass's loop on them, then the wheel torques into
-    ``ctrl`` (2N,). Returns whether ``t`` was new (the chassis centres and velocities, for the
-    recorder, are the block's second and third arrays)."""
+def array_at(ud, n, k):
+    """Where the block's ``k``-th (N, 2) array starts in ``ud`` (0: the centres, 1: their
+    velocities, 2: the points ahead, 3: their velocities, 4: the forces)."""
+    return int(ud[onboard.PLANT]) + WORDS + 2 * n * k
+
+
+@jit
+def sense(ud, qpos, qvel):
+    """The chassis centres, their velocities, the points ahead and their velocities from the
+    state (``qpos`` (9N,), ``qvel`` (8N,)) into the block; returns the held source (>=
+    :data:`SOURCE_WHEELS`: the wheel speed loop, :func:`held`) or 0."""
     n = int(ud[onboard.N])
-    p, centre, cvel, point, pvel, force = arrays(ud, n)
-    ahead, dt = p[L], ud[onboard.DT]
+    p, centre, cvel, point, pvel, _ = arrays(ud, n)
+    ahead = p[L]
     for i in range(n):
         q, v = NQ * i, NV * i
         th = heading_of(qpos[q + 3], qpos[q + 4], qpos[q + 5], qpos[q + 6])
@@ -103,9 +112,16 @@ def control(ud, t, qpos, qvel, ctrl):
         point[i, 0], point[i, 1] = qpos[q] + ahead * c, qpos[q + 1] + ahead * s
         pvel[i, 0], pvel[i, 1] = qvel[v] - ahead * om * s, qvel[v + 1] + ahead * om * c
     source = int(ud[onboard.SOURCE])
-    if source >= SOURCE_WHEELS:
-        return _held(ud, t, qvel, ctrl, p, n, source)
-    new = onboard.step(ud, t, point, pvel, force.reshape(2 * n))
+    return source if source >= SOURCE_WHEELS else 0
+
+
+@jit
+def torques(ud, qpos, qvel, ctrl):
+    """The wheel torques [N m] into ``ctrl`` (2N,) that give each point ahead the acceleration
+    of the block's force (after :func:`mjswarm.robot.onboard.step` on the points ahead)."""
+    n = int(ud[onboard.N])
+    p, _, _, _, _, force = arrays(ud, n)
+    ahead, dt = p[L], ud[onboard.DT]
     for i in range(n):
         q, v = NQ * i, NV * i
         th = heading_of(qpos[q + 3], qpos[q + 4], qpos[q + 5], qpos[q + 6])
@@ -120,11 +136,10 @@ def control(ud, t, qpos, qvel, ctrl):
         right = p[R] * (f / 2.0 + torque / p[B])
         ctrl[2 * i] = motor(left, qvel[v + 6], p[TAU_MAX], p[WS_MAX])
         ctrl[2 * i + 1] = motor(right, qvel[v + 7], p[TAU_MAX], p[WS_MAX])
-    return new
 
 
 @jit
-def _held(ud, t, qvel, ctrl, p, n, source):
+def held(ud, t, qvel, ctrl, p, n, source):
     """The wheel speed loop on the held rows (wheel speeds, or ``(v, w)``); the recorded
     reference is 0 and the recorded force the wheel torques [N m]."""
     new = t != ud[onboard.STATE_TIME]

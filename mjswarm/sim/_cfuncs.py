@@ -101,32 +101,37 @@ def _record(ud, d, t, pos, vel, n):
     buf[0] = row + 1
 
 
-@numba.njit(cache=True)
-def _control_wheels(ud, d, n):
-    """The control call of a wheeled world (free joints and wheel hinges per robot)."""
-    qpos = carray(_f64(_address(d, QPOS)), wheels.NQ * n)
-    qvel = carray(_f64(_address(d, QVEL)), wheels.NV * n)
-    ctrl = carray(_f64(_address(d, CTRL)), 2 * n)
-    t = carray(_f64(d + TIME), 1)[0]
-    if wheels.control(ud, t, qpos, qvel, ctrl):
-        _, centre, cvel, _, _, _ = wheels.arrays(ud, n)
-        _record(ud, d, t, centre, cvel, n)
-
-
 @numba.cfunc(types.void(types.intp, types.intp), cache=True, error_model="numpy")
 def control(m, d):
     ud = _userdata(d)
     if ud.size == 0:
         return
     n = int(ud[onboard.N])
-    if ud[onboard.PLANT] > 0.0:  # a wheeled plant: mjswarm.robot.wheels
-        _control_wheels(ud, d, n)
-        return
-    pos = carray(_f64(_address(d, QPOS)), (n, 2))
-    vel = carray(_f64(_address(d, QVEL)), (n, 2))
     ctrl = carray(_f64(_address(d, CTRL)), 2 * n)
     t = carray(_f64(d + TIME), 1)[0]
-    if onboard.step(ud, t, pos, vel, ctrl):
+    wheeled = ud[onboard.PLANT] > 0.0  # a wheeled plant: mjswarm.robot.wheels, around the loop
+    if not wheeled:
+        pos = carray(_f64(_address(d, QPOS)), (n, 2))
+        vel = carray(_f64(_address(d, QVEL)), (n, 2))
+        out, held = ctrl, 0
+    else:  # the loop runs on the points ahead, the block's arrays made as the point mass's
+        base = _address(d, USERDATA)  # (carray: onboard.step has one call site, one compile)
+        qpos = carray(_f64(_address(d, QPOS)), wheels.NQ * n)
+        qvel = carray(_f64(_address(d, QVEL)), wheels.NV * n)
+        held = wheels.sense(ud, qpos, qvel)
+        pos = carray(_f64(base + 8 * wheels.array_at(ud, n, 2)), (n, 2))
+        vel = carray(_f64(base + 8 * wheels.array_at(ud, n, 3)), (n, 2))
+        out = carray(_f64(base + 8 * wheels.array_at(ud, n, 4)), 2 * n)
+    if held:  # the wheel speed loop on held wheel speeds or (v, w)
+        new = wheels.held(ud, t, qvel, ctrl, wheels.arrays(ud, n)[0], n, held)
+    else:
+        new = onboard.step(ud, t, pos, vel, out)
+    if wheeled:
+        if not held:
+            wheels.torques(ud, qpos, qvel, ctrl)
+        pos = carray(_f64(base + 8 * wheels.array_at(ud, n, 0)), (n, 2))  # chassis centres
+        vel = carray(_f64(base + 8 * wheels.array_at(ud, n, 1)), (n, 2))
+    if new:
         _record(ud, d, t, pos, vel, n)
 
 
