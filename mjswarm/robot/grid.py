@@ -22,7 +22,8 @@ import math
 
 import numpy as np
 
-from mjswarm.robot import dispatch, impaired
+from mjswarm.robot import dispatch, impaired, walls
+from mjswarm.robot.fields.common import NO_SHAPES
 from mjswarm.robot.jit import jit
 
 D_MIN = 1e-9  # [m] coincident points contribute nothing (as mjswarm.robot.fields.common)
@@ -103,12 +104,14 @@ def _point_terms(kind, code, rx, ry, vx, vy, p):
 
 
 @jit
-def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, ud, imp=NO_BLOCK):
+def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, ud, imp=NO_BLOCK,
+               shapes=NO_SHAPES):  # fmt: skip
     """:func:`field` for a finite ``sensing`` range [m], through the cell grids of the world's
     memory ``ud`` (module docstring): the robots' grid is rebuilt here, the obstacles' one (if
     any) was built by :func:`write`. Each pair within range is evaluated once, as in
     :func:`field`; only the order of the sums differs. An imperfect world's block ``imp``
-    scales the sensed distances and drops lost links, as in :func:`field`."""
+    scales the sensed distances and drops lost links, as in :func:`field`; walls and boxes
+    ``shapes`` (K, 6) are sensed at their nearest points within range, as there."""
     n, noisy = pos.shape[0], imp.size > 0
     inv_side = 1.0 / ud[CELL]
     at, n_buckets = int(ud[OFF_GRID]), int(ud[BUCKETS])
@@ -148,6 +151,8 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
                                 v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
                         k = int(o_next[k])
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v0, v1, w0, w1
+    if shapes.shape[0] > 0:  # walls and boxes (h8-walls)
+        walls.add_shapes(code, pos, vel, shapes, n_obstacles, sensing, p, out, imp)
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
         v0, v1, w0, w1 = out[i, 0], out[i, 1], out[i, 2], out[i, 3]

@@ -1,6 +1,6 @@
 """A scenario's on-board loop packed for the compiled callbacks: each kind as its code in the
 registry's dispatch (:mod:`mjswarm.robot.dispatch`) and its parameters as float64
-(``Kind.pack``), with the plant, the target and the obstacles.
+(``Kind.pack``), with the plant, the target, the obstacles and the walls and boxes.
 
 :func:`mjswarm.robot.onboard.write` lays a :class:`Law` out in a world's memory; a kind without
 compiled kernels runs on the NumPy backend only (:func:`compiled`).
@@ -12,6 +12,7 @@ import numpy as np
 
 from mjswarm.checks import ConfigError
 from mjswarm.robot import kinds
+from mjswarm.robot.fields.common import as_shapes
 from mjswarm.robot.imperfection import Imperfection
 from mjswarm.robot.plant import Plant
 
@@ -50,10 +51,11 @@ class Law:
         target: (2,) target [m]; obstacles: (M, 2) obstacles [m].
         imperfection: the imperfect world
             (:class:`mjswarm.robot.imperfection.Imperfection`), ``None`` for a perfect one.
+        shapes: (K, 6) walls and boxes (:mod:`mjswarm.robot.walls`), ``None`` for none.
     """
 
     def __init__(self, field, controller, plant: Plant, d_des, target, obstacles,
-                 imperfection=None):  # fmt: skip
+                 imperfection=None, shapes=None):  # fmt: skip
         self.controller = controller
         field_kind, ctrl_kind = kinds.of(field), kinds.of(controller)
         self.kinds = (field_kind, ctrl_kind)
@@ -65,6 +67,7 @@ class Law:
         self.target = np.array(target, dtype=float).reshape(2)
         self.obstacles = np.array(obstacles, dtype=float).reshape(-1, 2)
         self.imperfection = imperfection
+        self.shapes = as_shapes(shapes)
 
     @classmethod
     def of(cls, scenario) -> Law:
@@ -73,7 +76,7 @@ class Law:
         obstacles = [o.position for o in s.obstacles]
         d_des = s.formation.desired_distance
         return cls(s.field, s.controller, s.plant, d_des, s.target.position, obstacles,
-                   Imperfection.of(s))  # fmt: skip
+                   Imperfection.of(s), s.shapes())  # fmt: skip
 
     def initial_state(self, n_robots: int) -> np.ndarray:
         """The controller's state before the first step, as (S, N, 2)."""

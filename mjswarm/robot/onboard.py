@@ -34,7 +34,8 @@ import math
 
 import numpy as np
 
-from mjswarm.robot import dispatch, impaired
+from mjswarm.robot import dispatch, impaired, walls
+from mjswarm.robot.fields.common import NO_SHAPES, SHAPE_WORDS
 from mjswarm.robot.grid import (  # noqa: F401 - the grid's names, as before the split
     BUCKETS,
     CELL,
@@ -67,6 +68,7 @@ USER = 25  # words 25..31 belong to the simulation (recording buffer, sample cou
 # words 32..35 are the cell grids' (mjswarm.robot.grid: OFF_GRID, BUCKETS, O_BUCKETS, CELL)
 SOURCE, OFF_HELD = 36, 37  # where v_ref comes from (below) and the held array (N, 4)
 IMPERFECT = 38  # the imperfect world's block (mjswarm.robot.impaired), 0 for a perfect one
+K_SHAPES = 39  # walls and boxes (K, 6) after the obstacles (mjswarm.robot.walls), 0: none
 HEADER = 40
 
 # --- the source of v_ref (header word SOURCE), for the environment and the step study --------
@@ -86,11 +88,13 @@ def layout(
     n_ctrl_p: int,
     sensing_range: float = math.inf,
     imperfect: int = 0,
+    n_shapes: int = 0,
 ):
     """``(offsets, size)``: the offsets of the arrays after the header and the total size of the
     world's memory in float64 words. A finite ``sensing_range`` [m] adds the robots' grid (bucket
     heads, ``next``, cells (N, 2)) and, from :data:`OBSTACLE_GRID_MIN` obstacles on, the
-    obstacles' grid (the same three arrays); ``imperfect`` words the imperfect world's block."""
+    obstacles' grid (the same three arrays); ``imperfect`` words the imperfect world's block;
+    ``n_shapes`` walls and boxes (K, 6) right after the obstacles."""
     grid = math.isfinite(sensing_range)
     obstacle_grid = grid and n_obstacles >= OBSTACLE_GRID_MIN
     n, m = n_robots, n_obstacles
@@ -99,6 +103,7 @@ def layout(
         ("field_p", n_field_p),
         ("ctrl_p", n_ctrl_p),
         ("obstacles", 2 * n_obstacles),
+        ("shapes", SHAPE_WORDS * n_shapes),
         ("state", 2 * state_rows * n_robots),
         ("pending", 2 * state_rows * n_robots),
         ("v_ref", 2 * n_robots),
@@ -124,7 +129,7 @@ def layout_of(law, n_robots: int):
     state_rows = law.initial_state(n_robots).shape[0]
     imperfect = law.imperfection.size() if law.imperfection is not None else 0
     return layout(n_robots, len(law.obstacles), state_rows, len(field_p), len(ctrl_p),
-                  law.sensing_range, imperfect)  # fmt: skip
+                  law.sensing_range, imperfect, len(law.shapes))  # fmt: skip
 
 
 def size(law, n_robots: int) -> int:
@@ -158,7 +163,9 @@ def write(ud: np.ndarray, law, n_robots: int, dt: float) -> None:
     o = offsets
     ud[o["field_p"] : o["field_p"] + len(field_p)] = field_p
     ud[o["ctrl_p"] : o["ctrl_p"] + len(ctrl_p)] = ctrl_p
-    ud[o["obstacles"] : o["state"]] = law.obstacles.ravel()
+    ud[o["obstacles"] : o["shapes"]] = law.obstacles.ravel()
+    ud[o["shapes"] : o["state"]] = law.shapes.ravel()
+    ud[K_SHAPES] = len(law.shapes)
     ud[o["state"] : o["pending"]] = state.ravel()
     ud[o["pending"] : o["v_ref"]] = state.ravel()
     if math.isfinite(law.sensing_range):
@@ -189,12 +196,14 @@ def hold(ud: np.ndarray, source: int, rows) -> None:
 
 
 @jit
-def field(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, imp=NO_BLOCK):
+def field(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, imp=NO_BLOCK,
+          shapes=NO_SHAPES):  # fmt: skip
     """Every robot's reference velocity [m/s] and its derivative along the current velocities
     [m/s^2] into ``out`` (N, 4) as ``(vx, vy, dvx, dvy)``: the radial sums of
     ``mjswarm.robot.fields.common``, each neighbour pair evaluated once (its gain is symmetric)
     and added to both robots, so every robot still sums its neighbours in index order. An
-    imperfect world's block ``imp`` scales every sensed distance and drops lost links."""
+    imperfect world's block ``imp`` scales every sensed distance and drops lost links. Walls
+    and boxes ``shapes`` (K, 6) are sensed at their nearest points (:mod:`mjswarm.robot.walls`)."""
     n, noisy = pos.shape[0], imp.size > 0
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
@@ -218,6 +227,8 @@ def field(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, imp=N
                 w0 += g * vx + radial * rx
                 w1 += g * vy + radial * ry
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v0, v1, w0, w1
+    if shapes.shape[0] > 0:  # walls and boxes (h8-walls)
+        walls.add_shapes(code, pos, vel, shapes, n_obstacles, sensing, p, out, imp)
     dispatch.pairs_all(code, pos, vel, sensing, p, out, imp)
 
 
@@ -310,6 +321,8 @@ def step(ud, t, pos, vel, ctrl):
         ud[STATE_TIME] = t
     m = int(ud[M])
     obstacles = ud[int(ud[OFF_OBST]) : int(ud[OFF_OBST]) + 2 * m].reshape((m, 2))
+    k_at, n_shapes = int(ud[OFF_OBST]) + 2 * m, int(ud[K_SHAPES])
+    shapes = ud[k_at : k_at + SHAPE_WORDS * n_shapes].reshape((n_shapes, SHAPE_WORDS))
     fp = ud[int(ud[OFF_FIELD_P]) : int(ud[OFF_CTRL_P])]
     cp = ud[int(ud[OFF_CTRL_P]) : int(ud[OFF_OBST])]
     v_last = ud[int(ud[OFF_VREF]) : int(ud[OFF_VREF]) + 2 * n]
@@ -330,9 +343,9 @@ def step(ud, t, pos, vel, ctrl):
     elif held:
         pass
     elif math.isinf(sensing):
-        field(f_code, spos, svel, tx, ty, obstacles, m, sensing, fp, refs, imp)
+        field(f_code, spos, svel, tx, ty, obstacles, m, sensing, fp, refs, imp, shapes)
     else:
-        field_grid(f_code, spos, svel, tx, ty, obstacles, m, sensing, fp, refs, ud, imp)
+        field_grid(f_code, spos, svel, tx, ty, obstacles, m, sensing, fp, refs, ud, imp, shapes)
     bad = False
     for i in range(n):
         rx, ry, dx, dy = refs[i, 0], refs[i, 1], refs[i, 2], refs[i, 3]

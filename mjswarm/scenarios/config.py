@@ -6,7 +6,6 @@ naming the key, the value and what is allowed. The file format, every section an
 from __future__ import annotations
 
 import dataclasses
-import math
 import types
 import typing
 from dataclasses import dataclass
@@ -18,9 +17,19 @@ from mjswarm.checks import ConfigError, integer, number, point, show
 from mjswarm.robot import kinds
 from mjswarm.robot.controllers import PID
 from mjswarm.robot.fields import Elkilany2020
+from mjswarm.robot.fields.common import NO_SHAPES
 from mjswarm.robot.imperfection import Actuation, Faults, Sensing
 from mjswarm.robot.imperfection import check as check_imperfection
 from mjswarm.robot.plant import Plant
+from mjswarm.scenarios.geometry import (  # noqa: F401 - MAX_DISTANCE: the bounds as before
+    MAX_DISTANCE,
+    MAX_POSITION,
+    MAX_WALLS,
+    Box,
+    Wall,
+    check_geometry,
+)
+from mjswarm.scenarios.geometry import length as _length
 from mjswarm.scenarios.overrides import (
     apply_overrides,
     load_toml,
@@ -31,12 +40,14 @@ from mjswarm.scenarios.placement import place_random
 
 __all__ = [
     "ConfigError",
+    "Box",
     "Formation",
     "Obstacle",
     "Plant",
     "Robots",
     "Scenario",
     "Target",
+    "Wall",
     "apply_overrides",
     "load_toml",
     "parse_override",
@@ -51,15 +62,7 @@ MAX_STEPS = 100_000_000  # physics steps of one run (duration / timestep)
 MUJOCO_MAX_BODIES = 65_533  # MuJoCo: "number of bodies plus flexes must be less than 65534"
 MAX_ROBOTS = MUJOCO_MAX_BODIES - 2  # one body per robot and obstacle, plus the world and target
 MAX_OBSTACLES = 10_000
-MAX_POSITION = 1e6  # [m] bound on |x| and |y| of every position
-MAX_DISTANCE = 1e6  # [m] (and [s] for formation.gathering_window) bound of lengths and times
 MAX_SEED = 2**63 - 1  # a seed fits a signed 64-bit integer (SQLite, NumPy)
-
-
-def _length(key: str, value: Any) -> float:
-    """A positive length [m] (or time [s]) up to :data:`MAX_DISTANCE`."""
-    number(key, value, low=0.0)  # the plain "> 0" message for a non-positive value
-    return number(key, value, low=0.0, high=MAX_DISTANCE)
 
 
 @dataclass(frozen=True)
@@ -106,11 +109,15 @@ class Robots:
         )
         object.__setattr__(self, "initial", pts)
 
-    def placed(self, seed: int) -> Robots:
-        """These robots with ``initial`` drawn from ``seed`` when ``count > 0`` (else as is)."""
+    def placed(self, seed: int, posts=None, shapes=NO_SHAPES, names=()) -> Robots:
+        """These robots with ``initial`` drawn from ``seed`` when ``count > 0`` (else as is),
+        each start at least ``min_spacing`` from the surface of every post ``posts`` (M, 3:
+        x, y, radius) and wall or box ``shapes`` (K, 6) (``names``: their keys, for the
+        error)."""
         if self.count == 0:
             return self
-        pos = place_random(self.count, self.region, self.min_spacing, seed)
+        pos = place_random(self.count, self.region, self.min_spacing, seed, posts=posts,
+                           shapes=shapes, names=names)  # fmt: skip
         initial = tuple((float(x), float(y)) for x, y in pos)
         return dataclasses.replace(self, initial=initial)
 
@@ -166,6 +173,8 @@ class Scenario:
     plant: Plant = dataclasses.field(default_factory=Plant)
     target: Target = dataclasses.field(default_factory=Target)
     obstacles: tuple[Obstacle, ...] = (Obstacle(),)
+    walls: tuple[Wall, ...] = ()  # sensed at their nearest points (docs/walls.md)
+    boxes: tuple[Box, ...] = ()
     formation: Formation = dataclasses.field(default_factory=Formation)
     field: Any = dataclasses.field(default_factory=Elkilany2020)  # a registered field kind
     controller: Any = dataclasses.field(default_factory=PID)  # a registered controller kind
@@ -197,21 +206,26 @@ class Scenario:
             )
         integer("seed", self.seed, low=0, high=MAX_SEED)
         n_robots = self.robots.count or len(self.robots.initial)  # before placing them
-        if n_robots + len(self.obstacles) > MAX_ROBOTS:
+        object.__setattr__(self, "walls", _items("walls", self.walls, Wall))
+        object.__setattr__(self, "boxes", _items("boxes", self.boxes, Box))
+        n_solid = len(self.obstacles) + len(self.walls) + len(self.boxes)
+        if n_robots + n_solid > MAX_ROBOTS:
             raise ConfigError(
-                f"{n_robots} robots and {len(self.obstacles)} obstacle(s) are too many bodies for "
-                f"MuJoCo (at most {MUJOCO_MAX_BODIES} with the world and the target): at most "
-                f"{MAX_ROBOTS} robots and obstacles together"
+                f"{n_robots} robots and {n_solid} obstacle(s), walls and boxes are too many "
+                f"bodies for MuJoCo (at most {MUJOCO_MAX_BODIES} with the world and the target): "
+                f"at most {MAX_ROBOTS} robots, obstacles, walls and boxes together"
             )
-        object.__setattr__(self, "robots", self.robots.placed(self.seed))
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        posts = np.array([(*o.position, o.radius) for o in self.obstacles], float).reshape(-1, 3)
+        placed = self.robots.placed(self.seed, posts, self.shapes(), self.solid_names())
+        object.__setattr__(self, "robots", placed)
         if len(self.obstacles) > MAX_OBSTACLES:
             raise ConfigError(
                 f"obstacles must list at most {MAX_OBSTACLES}, got {len(self.obstacles)}"
             )
         for family in kinds.FAMILIES:  # the kinds validated themselves when they were built
             kinds.of(getattr(self, family))
-        _check_geometry(self)
+        check_geometry(self)
         _check_speed_limit(self)
         check_imperfection(self.sensing, self.faults, self.n_robots, self.timestep)
 
@@ -223,32 +237,25 @@ class Scenario:
     def n_steps(self) -> int:
         return round(self.duration / self.timestep)
 
+    def shapes(self) -> np.ndarray:
+        """The walls, then the boxes, as rectangles (K, 6) (:mod:`mjswarm.robot.walls`)."""
+        rows = [w.shape() for w in self.walls] + [b.shape() for b in self.boxes]
+        return np.array(rows, float).reshape(-1, 6) if rows else NO_SHAPES
 
-def _first_overlap(pts: tuple[tuple[float, float], ...], min_d: float) -> tuple[int, int] | None:
-    """The first pair ``(i, j)``, ``i < j``, of points closer than ``min_d``, in the order of
-    the nested loop over ``i`` then ``j``, or ``None``.
+    def solid_names(self) -> tuple[str, ...]:
+        """The keys of the obstacles, walls and boxes, in that order (``obstacles[0]``, ...)."""
+        return (*(f"obstacles[{j}]" for j in range(len(self.obstacles))),
+                *(f"walls[{k}]" for k in range(len(self.walls))),
+                *(f"boxes[{k}]" for k in range(len(self.boxes))))  # fmt: skip
 
-    Points are binned in square cells of side ``min_d``, so only the 3 x 3 cells around a point
-    are compared with it: a near-linear check even for :data:`MAX_ROBOTS` robots.
-    """
-    if min_d <= 0 or len(pts) < 2:
-        return None
-    side = max(min_d, 1e-280)  # larger cells are still correct; x / side must stay finite
-    cells: dict[tuple[int, int], list[int]] = {}
-    for i, (x, y) in enumerate(pts):
-        cells.setdefault((math.floor(x / side), math.floor(y / side)), []).append(i)
-    for i, (x, y) in enumerate(pts):
-        cx, cy = math.floor(x / side), math.floor(y / side)
-        near = [
-            j
-            for dx in (-1, 0, 1)
-            for dy in (-1, 0, 1)
-            for j in cells.get((cx + dx, cy + dy), ())
-            if j > i and math.dist(pts[i], pts[j]) < min_d
-        ]
-        if near:
-            return i, min(near)
-    return None
+
+def _items(key: str, items: Any, cls: type) -> tuple:
+    """``items`` as a tuple of ``cls``, at most :data:`MAX_WALLS` of walls and boxes each."""
+    if not isinstance(items, list | tuple) or not all(isinstance(x, cls) for x in items):
+        raise ConfigError(f"{key} must be an array of tables, got {show(items)}")
+    if len(items) > MAX_WALLS:
+        raise ConfigError(f"{key} must list at most {MAX_WALLS}, got {len(items)}")
+    return tuple(items)
 
 
 def _check_speed_limit(s: Scenario) -> None:
@@ -264,49 +271,6 @@ def _check_speed_limit(s: Scenario) -> None:
             f"<= 2 (the explicit friction step would overshoot the speed limit): raise plant.mass "
             f"to at least {s.timestep * p.friction * p.max_speed / 2:.3g} kg or shorten timestep"
         )
-
-
-def _check_geometry(s: Scenario) -> None:
-    """Reject layouts that cannot be simulated: robots overlapping each other or an obstacle's
-    post, the target inside an obstacle's repulsive region."""
-    r = s.plant.radius
-    pts = s.robots.initial
-    pair = _first_overlap(pts, 2 * r)
-    if pair is not None:
-        i, j = pair
-        d = math.dist(pts[i], pts[j])
-        raise ConfigError(
-            f"robots.initial[{i}] and robots.initial[{j}] overlap: {pts[i]} and {pts[j]} "
-            f"are {d:.3g} m apart, robots need at least 2 * plant.radius = {2 * r:g} m"
-        )
-    kappa = getattr(s.field, "kappa", None)  # a lattice field interacts out to r = kappa d
-    if kappa is not None and s.field.sensing_range < kappa * s.formation.desired_distance:
-        r = kappa * s.formation.desired_distance
-        raise ConfigError(
-            f"field.sensing_range = {s.field.sensing_range:g} m is shorter than the interaction "
-            f"range field.kappa * formation.desired_distance = {r:g} m: the robots would not "
-            f"sense every neighbour they interact with; set field.sensing_range >= {r:g}"
-        )
-    check = getattr(s.field, "check_context", None)  # a field's own bounds on d and the bodies
-    if check is not None:
-        check(s.formation.desired_distance, s.plant.radius)
-    xy = np.array(pts)  # (N, 2) [m]
-    for j, ob in enumerate(s.obstacles):
-        inside = np.flatnonzero(np.hypot(*(xy - ob.position).T) < r + ob.radius)
-        if inside.size:
-            i = int(inside[0])
-            p, d = pts[i], math.dist(pts[i], ob.position)
-            raise ConfigError(
-                f"robots.initial[{i}] = {p} starts inside obstacles[{j}] at {ob.position}: "
-                f"{d:.3g} m apart, at least {r + ob.radius:g} m is needed"
-            )
-        d = math.dist(s.target.position, ob.position)
-        if d < s.field.d_lim_obstacle:
-            raise ConfigError(
-                f"target.position = {s.target.position} lies inside the repulsive region of "
-                f"obstacles[{j}] at {ob.position} ({d:.3g} m < field.d_lim_obstacle = "
-                f"{s.field.d_lim_obstacle:g} m): the robots could never reach it"
-            )
 
 
 # --- loading -----------------------------------------------------------------------------------
@@ -402,6 +366,8 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
             kwargs[key] = _build(_SECTIONS[key], value, key)
         elif key in kinds.FAMILIES:
             kwargs[key] = _build_kind(key, value)
+        elif key in ("walls", "boxes"):
+            kwargs[key] = _build_items(key, value, Wall if key == "walls" else Box)
         elif key == "obstacles":
             if not isinstance(value, list):
                 raise ConfigError(f"obstacles must be an array of tables, got {show(value)}")
@@ -413,6 +379,21 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
         else:
             kwargs[key] = _coerce(key, hints[key], value)
     return Scenario(**kwargs)
+
+
+def _build_items(key: str, value: Any, cls: type) -> tuple:
+    """``[[walls]]`` or ``[[boxes]]``: each table strictly, errors naming its index."""
+    if not isinstance(value, list):
+        raise ConfigError(f"{key} must be an array of tables, got {show(value)}")
+    if len(value) > MAX_WALLS:
+        raise ConfigError(f"{key} must list at most {MAX_WALLS}, got {len(value)}")
+    out = []
+    for k, table in enumerate(value):
+        try:
+            out.append(_build(cls, table, f"{key}[{k}]"))
+        except ConfigError as exc:  # the dataclass names "walls[]": say which one
+            raise ConfigError(str(exc).replace(f"{key}[].", f"{key}[{k}].")) from None
+    return tuple(out)
 
 
 def load_plugins(specs: Any, base: str | None = None) -> tuple[str, ...]:
@@ -444,6 +425,9 @@ def scenario_to_dict(s: Scenario) -> dict[str, Any]:
     data = plain(s)
     if not s.plugins:
         del data["plugins"]
+    for key in ("walls", "boxes"):  # files without them stay as before
+        if not data[key]:
+            del data[key]
     for section in ("sensing", "actuation", "faults"):  # a perfect world's files stay as before
         if getattr(s, section) == type(getattr(s, section))():
             del data[section]

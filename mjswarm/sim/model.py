@@ -1,7 +1,8 @@
 """Compose the MuJoCo model of a scenario from the MJCF fragments in ``models/``.
 
 The arena (``arena.xml``) gets N robots (``robot.xml``, prefixed ``robot{i}/``), M obstacles
-(``obstacle.xml``, ``obstacle{j}/``) and the target (``target.xml``, ``target/``), each fragment
+(``obstacle.xml``, ``obstacle{j}/``), its walls and boxes (``box.xml``, ``wall{k}/``, ``box{k}/``)
+and the target (``target.xml``, ``target/``), each fragment
 parsed once and replicated with ``MjSpec.add_*`` (:mod:`mjswarm.sim.replicate`: the model
 ``MjSpec.attach`` gives, in linear time). Every robot body sits at the origin and its two slide
 joints carry its world position, so ``qpos.reshape(N, 2)`` *is* the robots' world positions
@@ -48,6 +49,8 @@ def floor_half_size(scenario: Scenario) -> float:
         *scenario.robots.initial,
         scenario.target.position,
         *(o.position for o in scenario.obstacles),
+        *(xy for w in scenario.walls for xy in (w.start, w.end)),
+        *(b.position for b in scenario.boxes),
     ]
     return float(np.max(np.abs(np.asarray(pts)))) + FLOOR_MARGIN
 
@@ -85,6 +88,8 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
         made = obstacle_template.add(arena, world, f"obstacle{j}/", offset=[*ob.position, 0.0])
         made["post"].size[0] = ob.radius
 
+    _add_walls(arena, world, scenario)  # walls and boxes (h8-walls)
+
     target = mujoco.MjSpec.from_file(model_path("target.xml"))
     for name in ("pad", "pole"):
         target.geom(name).rgba = palette.rgba(palette.TARGET)
@@ -94,6 +99,20 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     qpos = np.asarray(scenario.robots.initial, dtype=float).ravel()
     arena.add_key(name=KEYFRAME, qpos=qpos, qvel=np.zeros_like(qpos), ctrl=np.zeros_like(qpos))
     return arena
+
+
+def _add_walls(arena: mujoco.MjSpec, world, scenario: Scenario) -> None:
+    """Add every wall and box as a solid block of its true size, turned about z."""
+    block = mujoco.MjSpec.from_file(model_path("box.xml"))
+    block.geom("block").rgba = palette.rgba(palette.OBSTACLE)
+    template = Template(block)
+    named = [(f"wall{k}/", w.shape()) for k, w in enumerate(scenario.walls)]
+    named += [(f"box{k}/", b.shape()) for k, b in enumerate(scenario.boxes)]
+    for prefix, (cx, cy, c, s, hx, hy) in named:
+        made = template.add(arena, world, prefix, offset=[cx, cy, 0.0])
+        half = np.arctan2(s, c) / 2  # the body's turn about z, as a quaternion
+        made["body"].quat = [np.cos(half), 0.0, 0.0, np.sin(half)]
+        made["block"].size[:2] = hx, hy
 
 
 def userdata_size(scenario: Scenario) -> int:
@@ -141,7 +160,12 @@ def describe_model(scenario: Scenario) -> str:
 
     return "\n".join(
         [
-            f"robots {scenario.n_robots}, obstacles {len(scenario.obstacles)}",
+            f"robots {scenario.n_robots}, obstacles {len(scenario.obstacles)}"
+            + (
+                f", walls {len(scenario.walls)}, boxes {len(scenario.boxes)}"
+                if scenario.walls or scenario.boxes
+                else ""
+            ),
             f"nq {m.nq}  nv {m.nv}  nu {m.nu}  timestep {m.opt.timestep} s",
             "bodies: " + ", ".join(names(mujoco.mjtObj.mjOBJ_BODY, m.nbody)),
             "actuators: " + ", ".join(names(mujoco.mjtObj.mjOBJ_ACTUATOR, m.nu)),

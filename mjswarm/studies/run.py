@@ -37,6 +37,7 @@ from mjswarm.analysis.rule import EVENT_KINDS, PhaseRule, Phases, deploy_radius,
 from mjswarm.analysis.tracker import PhaseTracker
 from mjswarm.robot import law
 from mjswarm.robot.fields import clip_speed
+from mjswarm.robot.fields.common import field_reference
 from mjswarm.scenarios.config import ConfigError, Scenario
 from mjswarm.sim import engine, imperfect
 from mjswarm.sim.model import build_model
@@ -101,10 +102,13 @@ def make_reference(scenario: Scenario) -> Callable:
     derivative, clipped to the speed limit (``fields.clip_speed``)."""
     field, d_des = scenario.field, scenario.formation.desired_distance
     target, obstacles = _target(scenario), _obstacles(scenario)
-    v_max = scenario.plant.max_speed
+    v_max, shapes = scenario.plant.max_speed, scenario.shapes()
 
     def reference(t: float, pos: np.ndarray, vel: np.ndarray):
-        v_ref, dv_ref = field.reference(pos, vel, target, obstacles, d_des=d_des)
+        if len(shapes):  # walls and boxes, for any kind (fields.common.field_reference)
+            v_ref, dv_ref = field_reference(field, pos, vel, target, obstacles, shapes, d_des)
+        else:
+            v_ref, dv_ref = field.reference(pos, vel, target, obstacles, d_des=d_des)
         return clip_speed(v_ref, dv_ref, v_max)
 
     return reference

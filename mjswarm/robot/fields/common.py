@@ -110,3 +110,107 @@ def check_kind(section: str, kind: object, name: str) -> None:
     """A parameter dataclass's ``kind`` must be its own name (it is set by the registry)."""
     if kind != name:
         raise ConfigError(f"{section}.kind of these parameters is {name!r}, got {kind!r}")
+
+
+# --- walls and boxes: sensed at their nearest point (docs/walls.md) -----------------------------
+
+# A wall or box is an oriented rectangle, one row of (K, SHAPE_WORDS):
+CX, CY, COS, SIN, HX, HY = range(6)  # centre [m], axis direction, half sizes along it [m]
+SHAPE_WORDS = 6
+NO_SHAPES = np.zeros((0, SHAPE_WORDS))
+
+
+def shape_offsets(pos, vel, shapes):
+    """Displacements from each robot's nearest point of each rectangle ``shapes`` (K, 6) and
+    their rates: ``(r, r_dot)``, (N, K, 2) each [m, m/s].
+
+    The nearest point ``q`` is the robot's position clamped to the rectangle in its own frame;
+    ``r = p - q``. Along an axis where the robot lies beyond the rectangle, ``r`` follows the
+    robot (``r_dot = v`` there); along one where it lies within, ``q`` slides with the robot and
+    that component of ``r`` stays 0 (``r_dot = 0``): Olfati-Saber's beta-agent on a face moves
+    with the robot's tangential velocity, the one on a corner stands still. Inside the
+    rectangle ``r = 0`` (no direction, sensed as nothing)."""
+    c, s = shapes[None, :, COS], shapes[None, :, SIN]
+    hx, hy = shapes[None, :, HX], shapes[None, :, HY]
+    dx = pos[:, None, 0] - shapes[None, :, CX]
+    dy = pos[:, None, 1] - shapes[None, :, CY]
+    lx, ly = c * dx + s * dy, -s * dx + c * dy
+    rlx, rly = lx - np.clip(lx, -hx, hx), ly - np.clip(ly, -hy, hy)
+    vx, vy = vel[:, None, 0], vel[:, None, 1]
+    vlx = np.where(np.abs(lx) > hx, c * vx + s * vy, 0.0)
+    vly = np.where(np.abs(ly) > hy, -s * vx + c * vy, 0.0)
+    r = np.stack([c * rlx - s * rly, s * rlx + c * rly], axis=2)
+    r_dot = np.stack([c * vlx - s * vly, s * vlx + c * vly], axis=2)
+    return r, r_dot
+
+
+def obstacle_offsets(pos, vel, obstacles, shapes=None):
+    """``(r, r_dot)`` of every robot to every obstacle: the posts (M, 2) at their centres
+    (``r_dot = v``, broadcast (N, 1, 2)), then the walls and boxes ``shapes`` (K, 6) at their
+    nearest points (:func:`shape_offsets`); (N, M + K, 2) each. Without shapes the posts'
+    arrays are exactly those of before (the same sums, bit for bit)."""
+    r = pos[:, None, :] - obstacles[None, :, :]
+    r_dot = vel[:, None, :]
+    if shapes is None or len(shapes) == 0:
+        return r, r_dot
+    rs, rs_dot = shape_offsets(pos, vel, np.asarray(shapes, dtype=float))
+    r_dot = np.broadcast_to(r_dot, r.shape)
+    return np.concatenate([r, rs], axis=1), np.concatenate([r_dot, rs_dot], axis=1)
+
+
+def as_shapes(shapes):
+    """``shapes`` as a float (K, 6) array, or a ValueError naming the wrong shape."""
+    if shapes is None:
+        return NO_SHAPES
+    shapes = np.asarray(shapes, dtype=float)
+    if shapes.size == 0:
+        return NO_SHAPES
+    if shapes.ndim != 2 or shapes.shape[1] != SHAPE_WORDS:
+        raise ValueError(f"shapes must have shape (K, {SHAPE_WORDS}), got {shapes.shape}")
+    return shapes
+
+
+def accepts_shapes(field) -> bool:
+    """Whether a field's ``reference`` takes walls and boxes itself (``shapes=`` keyword)."""
+    import inspect
+
+    try:
+        return "shapes" in inspect.signature(field.reference).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def field_reference(field, pos, vel, target, obstacles, shapes, d_des):
+    """A field's ``(v_ref, dv_ref)`` with the walls and boxes ``shapes`` (K, 6) too, for any
+    kind: through its own ``reference(..., shapes=)`` when it has one, else by sensing each
+    rectangle's nearest point as one point obstacle (:func:`beta_terms`)."""
+    shapes = as_shapes(shapes)
+    if len(shapes) == 0:
+        return field.reference(pos, vel, target, obstacles, d_des=d_des)
+    if accepts_shapes(field):
+        return field.reference(pos, vel, target, obstacles, d_des=d_des, shapes=shapes)
+    v_ref, dv_ref = field.reference(pos, vel, target, obstacles, d_des=d_des)
+    r, r_dot = shape_offsets(np.asarray(pos, float), np.asarray(vel, float), shapes)
+    v, dv = beta_terms(field, np.asarray(pos, float), r, r_dot, target, d_des)
+    return v_ref + v, dv_ref + dv
+
+
+def beta_terms(field, pos, r, r_dot, target, d_des):
+    """The obstacle terms (N, 2) x 2 of beta-agents at ``pos - r`` (N, K, 2) moving so that
+    ``r`` changes at ``r_dot``, through any field's ``reference``: for each robot and agent,
+    the field of that robot alone with that one point obstacle, minus the field of the robot
+    alone (what remains is the obstacle's radial term ``g r`` and its derivative ``g r_dot +
+    g' (r . r_dot / d) r``, since ``r . r_dot = r . v``). Two calls per pair: for kinds that
+    do not take ``shapes`` themselves."""
+    n, k = r.shape[:2]
+    v_ref, dv_ref = np.zeros((n, 2)), np.zeros((n, 2))
+    none = np.zeros((0, 2))
+    for i in range(n):
+        p = pos[i : i + 1]
+        for j in range(k):
+            rate = r_dot[i, j][None, :]
+            a, da = field.reference(p, rate, target, p - r[i, j], d_des=d_des)
+            b, db = field.reference(p, rate, target, none, d_des=d_des)
+            v_ref[i] += a[0] - b[0]
+            dv_ref[i] += da[0] - db[0]
+    return v_ref, dv_ref

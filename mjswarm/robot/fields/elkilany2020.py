@@ -22,8 +22,10 @@ import numpy as np
 
 from mjswarm.checks import number
 from mjswarm.robot.fields.common import (
+    as_shapes,
     as_state,
     check_kind,
+    obstacle_offsets,
     radial_sum,
     sensed_distances,
     target_terms,
@@ -52,8 +54,9 @@ def _inverse_cubic_scalar(inv, d_lim):
 
 
 def elkilany2020(
-    pos, vel, target, obstacles, d_des, d_lim_target, d_lim_obstacle, sensing_range=math.inf
-):
+    pos, vel, target, obstacles, d_des, d_lim_target, d_lim_obstacle, sensing_range=math.inf,
+    shapes=None,
+):  # fmt: skip
     """Reference velocity of eqs. 8-12.
 
     Args:
@@ -65,6 +68,7 @@ def elkilany2020(
         d_lim_target: radius inside which the attraction fades linearly [m] (eq. 8).
         d_lim_obstacle: obstacle detection radius [m] (eqs. 9-10).
         sensing_range: neighbours and obstacles farther than this are not sensed [m]; default inf.
+        shapes: (K, 6) walls and boxes, sensed at their nearest points (``fields.common``).
 
     Returns:
         (v_ref (N, 2) [m/s], dv_ref (N, 2) [m/s^2]), ``dv_ref`` being the derivative of ``v_ref``
@@ -78,11 +82,11 @@ def elkilany2020(
     v_ref, dv_ref = radial_sum(r, r_dot, d, g, dg, active)
 
     # Obstacle repulsion (eqs. 9-10), only inside d_lim_obstacle.
-    r = pos[:, None, :] - obstacles[None, :, :]
+    r, r_dot = obstacle_offsets(pos, vel, obstacles, shapes)
     d, active = sensed_distances(r, sensing_range)
     active = active * np.where(d < d_lim_obstacle, 1.0, 0.0)
     g, dg = inverse_cubic(d, d_lim_obstacle)
-    v, dv = radial_sum(r, vel[:, None, :], d, g, dg, active)
+    v, dv = radial_sum(r, r_dot, d, g, dg, active)
     v_ref = v_ref + v
     dv_ref = dv_ref + dv
 
@@ -97,9 +101,9 @@ def elkilany2020(
     return v_ref + v, dv_ref + dv
 
 
-def kernel(pos, vel, target, obstacles, p):
+def kernel(pos, vel, target, obstacles, p, shapes=None):
     """:func:`elkilany2020` with the packed parameters ``p`` of :func:`pack`."""
-    return elkilany2020(pos, vel, target, obstacles, p[0], p[1], p[2], p[3])
+    return elkilany2020(pos, vel, target, obstacles, p[0], p[1], p[2], p[3], shapes)
 
 
 # --- scalar gains of the compiled loop (mjswarm.robot.onboard): the same equations per pair ----
@@ -158,12 +162,13 @@ class Elkilany2020:
         sensing = number("field.sensing_range", self.sensing_range, low=0.0, allow_inf=True)
         object.__setattr__(self, "sensing_range", sensing)
 
-    def reference(self, pos, vel, target, obstacles, *, d_des: float = 5.0):
+    def reference(self, pos, vel, target, obstacles, *, d_des: float = 5.0, shapes=None):
         """(v_ref (N, 2) [m/s], dv_ref (N, 2) [m/s^2]) for pos, vel (N, 2), target (2,),
-        obstacles (M, 2) and the desired distance ``d_des`` [m] (default the paper's 5 m)."""
+        obstacles (M, 2) and the desired distance ``d_des`` [m] (default the paper's 5 m), and the
+        walls and boxes ``shapes`` (K, 6), sensed at their nearest points (docs/walls.md)."""
         pos, vel, target, obstacles = as_state(pos, vel, target, obstacles)
         d_des = number("formation.desired_distance", d_des, low=0.0)
-        return kernel(pos, vel, target, obstacles, self.pack(d_des))
+        return kernel(pos, vel, target, obstacles, self.pack(d_des), as_shapes(shapes))
 
     def pack(self, d_des: float) -> tuple[float, ...]:
         """``(d_des, d_lim_target, d_lim_obstacle, sensing_range)`` for the law."""

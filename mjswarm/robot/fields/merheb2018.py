@@ -29,8 +29,10 @@ import numpy as np
 
 from mjswarm.checks import choice, number
 from mjswarm.robot.fields.common import (
+    as_shapes,
     as_state,
     check_kind,
+    obstacle_offsets,
     radial_sum,
     sensed_distances,
     target_terms,
@@ -52,8 +54,9 @@ def _attraction(pos, vel, target, beta):
 
 
 def merheb2018(
-    pos, vel, target, obstacles, d_des, beta, alpha, b, c, c_obstacle, sensing_range=math.inf
-):
+    pos, vel, target, obstacles, d_des, beta, alpha, b, c, c_obstacle, sensing_range=math.inf,
+    shapes=None,
+):  # fmt: skip
     """Reference velocity of eqs. 2-7, Gazi-Passino reading.
 
     Args:
@@ -68,18 +71,19 @@ def merheb2018(
         c: interaction width [m^2] (eqs. 6-7).
         c_obstacle: obstacle potential width [m^2] (eq. 4).
         sensing_range: neighbours and obstacles farther than this are not sensed [m]; default inf.
+        shapes: (K, 6) walls and boxes, sensed at their nearest points (``fields.common``).
 
     Returns:
         (v_ref (N, 2) [m/s], dv_ref (N, 2) [m/s^2]).
     """
     v_ref, dv_ref = _attraction(pos, vel, target, beta)
 
-    r = pos[:, None, :] - obstacles[None, :, :]
+    r, r_dot = obstacle_offsets(pos, vel, obstacles, shapes)
     d, active = sensed_distances(r, sensing_range)
     gauss = np.exp(-(d**2) / c_obstacle)
     g = alpha * (2.0 / c_obstacle) * gauss
     dg = -(2.0 * d / c_obstacle) * g
-    v, dv = radial_sum(r, vel[:, None, :], d, g, dg, active)
+    v, dv = radial_sum(r, r_dot, d, g, dg, active)
     v_ref = v_ref + v
     dv_ref = dv_ref + dv
 
@@ -94,20 +98,21 @@ def merheb2018(
 
 
 def merheb2018_printed(
-    pos, vel, target, obstacles, d_des, beta, alpha, b, c, c_obstacle, sensing_range=math.inf
-):
+    pos, vel, target, obstacles, d_des, beta, alpha, b, c, c_obstacle, sensing_range=math.inf,
+    shapes=None,
+):  # fmt: skip
     """Reference velocity of eqs. 2-7 as printed (eq. 4 along ``u(p_i - p_o)``, eq. 6 along
     ``u(p_j - p_i)``, both changing sign at 1 m). Arguments and returns as :func:`merheb2018`.
     """
     v_ref, dv_ref = _attraction(pos, vel, target, beta)
 
     # Eq. 4 along u(p_i - p_o): g = f / d = -alpha (2/c_o) exp(-d^2/c_o) (d - 1/d).
-    r = pos[:, None, :] - obstacles[None, :, :]
+    r, r_dot = obstacle_offsets(pos, vel, obstacles, shapes)
     d, active = sensed_distances(r, sensing_range)
     k = -alpha * (2.0 / c_obstacle) * np.exp(-(d**2) / c_obstacle)
     g = k * (d - 1.0 / d)
     dg = k * (1.0 + 1.0 / d**2) - (2.0 * d / c_obstacle) * g
-    v, dv = radial_sum(r, vel[:, None, :], d, g, dg, active)
+    v, dv = radial_sum(r, r_dot, d, g, dg, active)
     v_ref = v_ref + v
     dv_ref = dv_ref + dv
 
@@ -122,12 +127,13 @@ def merheb2018_printed(
     return v_ref + v, dv_ref + dv
 
 
-def kernel(pos, vel, target, obstacles, p):
+def kernel(pos, vel, target, obstacles, p, shapes=None):
     """Eqs. 2-7 in the reading ``p[VARIANT]`` with the packed parameters ``p`` of :meth:`pack`."""
     if int(p[VARIANT]) == CODE_PRINTED:
         return merheb2018_printed(pos, vel, target, obstacles, p[0], p[1], p[2], p[3], p[4],
-                                  p[5], p[6])  # fmt: skip
-    return merheb2018(pos, vel, target, obstacles, p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+                                  p[5], p[6], shapes)  # fmt: skip
+    return merheb2018(pos, vel, target, obstacles, p[0], p[1], p[2], p[3], p[4], p[5], p[6],
+                      shapes)  # fmt: skip
 
 
 # --- scalar gains of the compiled loop (mjswarm.robot.onboard): the same equations per pair ----
@@ -202,12 +208,13 @@ class Merheb2018:
         sensing = number("field.sensing_range", self.sensing_range, low=0.0, allow_inf=True)
         object.__setattr__(self, "sensing_range", sensing)
 
-    def reference(self, pos, vel, target, obstacles, *, d_des: float = 5.0):
+    def reference(self, pos, vel, target, obstacles, *, d_des: float = 5.0, shapes=None):
         """(v_ref (N, 2) [m/s], dv_ref (N, 2) [m/s^2]) for pos, vel (N, 2), target (2,),
-        obstacles (M, 2) and the desired distance ``d_des`` [m] (default the paper's 5 m)."""
+        obstacles (M, 2) and the desired distance ``d_des`` [m] (default the paper's 5 m), and the
+        walls and boxes ``shapes`` (K, 6), sensed at their nearest points (docs/walls.md)."""
         pos, vel, target, obstacles = as_state(pos, vel, target, obstacles)
         p = self.pack(number("formation.desired_distance", d_des, low=0.0))
-        return kernel(pos, vel, target, obstacles, p)
+        return kernel(pos, vel, target, obstacles, p, as_shapes(shapes))
 
     def pack(self, d_des: float) -> tuple[float, ...]:
         """``(d_des, beta, alpha, b, c, c_obstacle, sensing_range, variant code)``."""

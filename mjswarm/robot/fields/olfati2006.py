@@ -51,8 +51,10 @@ import numpy as np
 
 from mjswarm.checks import ConfigError, choice, number
 from mjswarm.robot.fields.common import (
+    as_shapes,
     as_state,
     check_kind,
+    obstacle_offsets,
     radial_sum,
     sensed_distances,
     target_terms,
@@ -139,13 +141,14 @@ def _radial(action, gain, d, p):
     return -gain * f / w, -gain * (df * d / (w * w) - f * eps * d / (w * w * w))
 
 
-def olfati2006(pos, vel, target, obstacles, p):
+def olfati2006(pos, vel, target, obstacles, p, shapes=None):
     """Reference velocity of the alpha-lattice (module docstring) with the packed ``p``.
 
     Args:
         pos: (N, 2) robot positions [m]; vel: (N, 2) their velocities [m/s].
         target: (2,) target position [m]; obstacles: (M, 2) point obstacles [m]; M may be 0.
         p: the packed parameters of :meth:`Olfati2006.pack`.
+        shapes: (K, 6) walls and boxes, sensed at their nearest points (``fields.common``).
 
     Returns:
         (v_ref (N, 2) [m/s], dv_ref (N, 2) [m/s^2]) (all neighbours and obstacles within
@@ -156,11 +159,11 @@ def olfati2006(pos, vel, target, obstacles, p):
     dg = p[C_GAMMA] * d / (1.0 + d * d) ** 1.5
     v_ref, dv_ref = radial_sum(r, r_dot, d, g, dg, active)
 
-    r = pos[:, None, :] - obstacles[None, :, :]
+    r, r_dot = obstacle_offsets(pos, vel, obstacles, shapes)
     d, active = sensed_distances(r, p[SENSING])
     g, dg = _radial(phi_beta, p[C_BETA], d, p)
     gb, dgb = barrier(d, p[D_BAR_BETA], p)
-    v, dv = radial_sum(r, vel[:, None, :], d, g + gb, dg + dgb, active)
+    v, dv = radial_sum(r, r_dot, d, g + gb, dg + dgb, active)
     v_ref, dv_ref = v_ref + v, dv_ref + dv
 
     r = pos[:, None, :] - pos[None, :, :]
@@ -171,9 +174,9 @@ def olfati2006(pos, vel, target, obstacles, p):
     return v_ref + v, dv_ref + dv
 
 
-def kernel(pos, vel, target, obstacles, p):
+def kernel(pos, vel, target, obstacles, p, shapes=None):
     """:func:`olfati2006` with the packed parameters ``p`` of :meth:`Olfati2006.pack`."""
-    return olfati2006(pos, vel, target, obstacles, p)
+    return olfati2006(pos, vel, target, obstacles, p, shapes)
 
 
 # --- scalar gains of the compiled loop (mjswarm.robot.onboard): the same equations per pair ----
@@ -354,12 +357,13 @@ class Olfati2006:
                 f"{2 * radius:g} m: the barrier must stop two robots before they touch"
             )
 
-    def reference(self, pos, vel, target, obstacles, *, d_des: float = 5.0):
+    def reference(self, pos, vel, target, obstacles, *, d_des: float = 5.0, shapes=None):
         """(v_ref (N, 2) [m/s], dv_ref (N, 2) [m/s^2]) for pos, vel (N, 2), target (2,),
-        obstacles (M, 2) and the desired distance ``d_des`` [m] (default 5 m)."""
+        obstacles (M, 2) and the desired distance ``d_des`` [m] (default 5 m), and the
+        walls and boxes ``shapes`` (K, 6), sensed at their nearest points (docs/walls.md)."""
         pos, vel, target, obstacles = as_state(pos, vel, target, obstacles)
         d_des = number("formation.desired_distance", d_des, low=0.0, strict=True)
-        return kernel(pos, vel, target, obstacles, self.pack(d_des))
+        return kernel(pos, vel, target, obstacles, self.pack(d_des), as_shapes(shapes))
 
     def pack(self, d_des: float) -> tuple[float, ...]:
         """``p`` indexed by the module's constants (``D_ALPHA``, ...): the
