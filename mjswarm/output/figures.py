@@ -22,8 +22,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mjswarm import palette  # noqa: E402
+from mjswarm.output import walls  # noqa: E402
 from mjswarm.output.files import atomic_path  # noqa: E402
 from mjswarm.robot.controllers import SlidingMode, switching_value  # noqa: E402
+from mjswarm.robot.fields.common import shape_offsets  # noqa: E402
 
 PHASE_SHADES = {  # (start key, end key, colour, label)
     "gathering": (None, "gathering_end", "#9ecae1", "gathering"),
@@ -165,6 +167,11 @@ def distance_series(result) -> dict[str, np.ndarray]:
         d_ro = np.linalg.norm(pos[:, :, None, :] - obstacles[None, None], axis=-1).min(axis=-1)
     else:
         d_ro = np.full(d_rt.shape, np.inf)
+    if len(s.shapes()):  # walls and boxes: the distance to the nearest point, as sensed
+        flat = pos.reshape(-1, 2)
+        r, _ = shape_offsets(flat, np.zeros_like(flat), s.shapes())
+        d_ws = np.hypot(r[..., 0], r[..., 1]).min(axis=1).reshape(d_rt.shape)
+        d_ro = np.minimum(d_ro, d_ws)
     if s.n_robots > PLOT_PAIRS_MAX_ROBOTS:
         series = result.lattice[1]
         d_rr = series["min_separation"][:, None]
@@ -191,6 +198,7 @@ def _draw_paths(ax, result, *, title: str) -> None:
             )  # fmt: skip
         )
         ax.plot(*ob.position, "kx", ms=8, mew=2, label="obstacle" if k == 0 else None)
+    walls.draw(ax, s)  # walls and boxes at their true size (h8-walls)
     for i in range(n):
         colour = palette.rgba(palette.robot_rgb(i))
         label = f"robot {i + 1}" if n <= 10 else None
@@ -315,6 +323,7 @@ def plot_formation(result, path, *, title: str | None = None) -> str:
     ax.plot(pos[:, 0], pos[:, 1], "o", color="0.2", ms=ms, label=f"{len(pos)} robots")
     for k, ob in enumerate(s.obstacles):
         ax.plot(*ob.position, "kx", ms=8, mew=2, label="obstacle" if k == 0 else None)
+    walls.draw(ax, s, regions=False)  # (h8-walls)
     ax.plot(*s.target.position, "*", color=palette.rgba(palette.TARGET), ms=14, label="target")
     f = report["final"]
     energy = "-" if f["energy"] is None else f"{f['energy']:.4f}"

@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mjswarm import palette  # noqa: E402
+from mjswarm.output import walls  # noqa: E402
 
 SWARM_MIN_ROBOTS = 13  # from this many robots fig_run.png is this figure (12: Figs. 4/5)
 HIGHLIGHTED = 5  # robots whose whole path is drawn
@@ -60,6 +61,7 @@ def _formation(ax, fig, result) -> None:
                             label="repulsive region" if k == 0 else None)  # fmt: skip
         ax.add_patch(region)
         ax.plot(*ob.position, "kx", ms=7, mew=2, label="obstacle" if k == 0 else None)
+    walls.draw(ax, s)  # walls and boxes at their true size (h8-walls)
     ms = max(1.0, 5.0 - 1.2 * np.log10(len(pos)))
     ax.plot(tr.pos[0, :, 0], tr.pos[0, :, 1], ".", color="0.75", ms=ms, label="starts")
     lines = LineCollection(pos[edges], cmap="coolwarm", linewidths=1.2,

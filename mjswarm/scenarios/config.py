@@ -210,10 +210,13 @@ class Scenario:
         object.__setattr__(self, "boxes", _items("boxes", self.boxes, Box))
         n_solid = len(self.obstacles) + len(self.walls) + len(self.boxes)
         if n_robots + n_solid > MAX_ROBOTS:
+            walls = bool(self.walls or self.boxes)
+            solid = "obstacle(s), walls and boxes" if walls else "obstacle(s)"
+            together = "obstacles, walls and boxes" if walls else "obstacles"
             raise ConfigError(
-                f"{n_robots} robots and {n_solid} obstacle(s), walls and boxes are too many "
-                f"bodies for MuJoCo (at most {MUJOCO_MAX_BODIES} with the world and the target): "
-                f"at most {MAX_ROBOTS} robots, obstacles, walls and boxes together"
+                f"{n_robots} robots and {n_solid} {solid} are too many bodies for MuJoCo (at "
+                f"most {MUJOCO_MAX_BODIES} with the world and the target): at most {MAX_ROBOTS} "
+                f"robots and {together} together"
             )
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
         posts = np.array([(*o.position, o.radius) for o in self.obstacles], float).reshape(-1, 3)

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from mjswarm.checks import show
+from mjswarm.output import walls
 
 CAMERAS = ("fixed", "follow", "perspective")
 MACRO_BLOCK = 16  # [px] H.264 macro block; frame and tile sizes are multiples of it
@@ -227,6 +228,7 @@ def fixed_view(items, n_frames: int, *, aspect: float, fovy: float = 45.0) -> Vi
         r_o = scenario.field.d_lim_obstacle
         for ob in scenario.obstacles:
             boxes.append(np.asarray(ob.position) + [[-r_o, -r_o], [r_o, r_o]])
+        boxes.append(walls.bounds(scenario))  # walls and boxes with their regions (h8-walls)
     boxes = np.concatenate(boxes)
     lo, hi = boxes.min(axis=0), boxes.max(axis=0)
     center = (lo + hi) / 2

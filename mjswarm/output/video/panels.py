@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mjswarm import palette
+from mjswarm.output import walls
 from mjswarm.output.video import gl, raster
 from mjswarm.output.video.camera import Views, camera_views, project_top, sample_positions
 from mjswarm.output.video.scene import Decorations, Overlay, Scene, formation_polylines
@@ -190,6 +191,12 @@ class FixedPanel:
 
         for ob in s.obstacles:
             circle(ob.position, s.field.d_lim_obstacle, palette.OBSTACLE, OUTLINE_ALPHA)
+        for k in s.shapes():  # walls and boxes at their true size, with their regions (h8-walls)
+            edge = project_top(views, 0, walls.region(k, s.field.d_lim_obstacle), w, h)
+            d.polygon([tuple(p) for p in edge], outline=(*palette.OBSTACLE,
+                      round(255 * OUTLINE_ALPHA)), width=line)  # fmt: skip
+            block = project_top(views, 0, walls.corners(k), w, h)
+            d.polygon([tuple(p) for p in block], fill=(64, 64, 64, 255))
         _, *shape = formation_polylines(s, final_pos)
         circle(s.target.position, s.target.deploy_distance, palette.TARGET, OUTLINE_ALPHA)
         for poly in shape:

@@ -29,6 +29,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mjswarm import palette
+from mjswarm.output import walls
 from mjswarm.output.video.camera import sample_positions
 
 TRAIL_SECONDS = 5.0  # [s] length of the fading path trails
@@ -41,6 +42,11 @@ def _circle(center, radius: float, n: int = 73) -> np.ndarray:
     """Closed polyline ``(n, 2)`` [m] of a circle."""
     a = np.linspace(0.0, 2 * math.pi, n)
     return np.asarray(center, float) + radius * np.stack([np.cos(a), np.sin(a)], -1)
+
+
+def _closed(points: np.ndarray) -> np.ndarray:
+    """The polyline ``points (K, 2)`` with its first point again at the end."""
+    return np.vstack([points, points[:1]])
 
 
 def formation_polylines(scenario, final_pos: np.ndarray) -> list[np.ndarray]:
@@ -129,6 +135,10 @@ class Decorations:
             *(
                 (_circle(ob.position, scenario.field.d_lim_obstacle), region, 0.005)
                 for ob in scenario.obstacles
+            ),
+            *(  # walls and boxes: their regions (MuJoCo draws the blocks) (h8-walls)
+                (_closed(walls.region(k, scenario.field.d_lim_obstacle)), region, 0.005)
+                for k in scenario.shapes()
             ),
         ]
 
