@@ -18,7 +18,7 @@ import numpy as np
 
 from mjswarm.robot import noise
 from mjswarm.robot.fields import clip_speed
-from mjswarm.robot.fields.common import D_MIN
+from mjswarm.robot.fields.common import D_MIN, beta_terms, field_reference, shape_offsets
 from mjswarm.robot.imperfection import MODES, WANDER_PERIOD, Imperfection, fault_schedule
 from mjswarm.robot.plant import drive_force, friction_force
 from mjswarm.sim.simulation import ComposedLaw
@@ -48,6 +48,7 @@ class ImperfectLaw:
         self.range = float(s.field.sensing_range)
         self.target = np.asarray(s.target.position, float)
         self.obstacles = np.asarray([o.position for o in s.obstacles], float).reshape(-1, 2)
+        self.shapes = s.shapes()  # walls and boxes, sensed at their nearest points
         self.d_des = s.formation.desired_distance
         self.key = noise.key_of(imp.seed)
         n = imp.n_robots
@@ -101,7 +102,8 @@ class ImperfectLaw:
         """The field (v_ref, dv_ref) (N, 2) each on what every robot senses."""
         s = self.imp.sensing
         if s.range_noise == 0 and s.dropout == 0 and not hidden.any():
-            return self.field.reference(spos, svel, self.target, self.obstacles, d_des=self.d_des)
+            return field_reference(self.field, spos, svel, self.target, self.obstacles,
+                                   self.shapes, self.d_des)  # fmt: skip
         n = len(spos)
         v_ref, dv_ref = np.zeros((n, 2)), np.zeros((n, 2))
         for i in range(n):
@@ -129,7 +131,25 @@ class ImperfectLaw:
             obs_i = np.array(obstacles).reshape(-1, 2)
             v, dv = self.open_field.reference(pos_i, vel_i, target, obs_i, d_des=self.d_des)
             v_ref[i], dv_ref[i] = v[0], dv[0]
+            if len(self.shapes):
+                v, dv = self._shapes(i, p, svel[i], ks)
+                v_ref[i], dv_ref[i] = v_ref[i] + v, dv_ref[i] + dv
         return v_ref, dv_ref
+
+    def _shapes(self, i: int, p, v, ks: int):
+        """Robot ``i``'s terms (2,) x 2 of the walls and boxes, each sensed distance scaled by
+        its factor like an obstacle's (numbered after the posts, as ``impaired.point``)."""
+        r, r_dot = shape_offsets(p[None], v[None], self.shapes)
+        d = np.hypot(r[0, :, 0], r[0, :, 1])
+        seen = np.flatnonzero((d > D_MIN) & (d <= self.range))
+        m, s = len(self.obstacles), self.imp.sensing
+        f = np.ones(len(seen))
+        if s.range_noise > 0:
+            blocks = [i | ((m + int(k)) << noise.ROBOT_BITS) for k in seen]
+            f = np.array([self._factor(noise.OBSTACLE_RANGE, ks, b) for b in blocks])
+        r, r_dot = f[None, :, None] * r[:, seen], r_dot[:, seen]
+        v_ref, dv_ref = beta_terms(self.open_field, p[None], r, r_dot, self.target, self.d_des)
+        return v_ref[0], dv_ref[0]
 
     def actuate(self, t: float, u):
         """The drive's force (N, 2) [N] for the commands ``u``: ``f (u + b)``, failed motors."""

@@ -158,3 +158,44 @@ def test_a_robot_pulled_at_a_wall_stops_short_of_it_on_both_backends(name):
 def test_elkilany_stops_about_d_lim_minus_one_from_the_wall():
     """docs/walls.md: xi_rep(d) = 1 at d = 4.754 m for d_lim = 5.752 m."""
     assert FACE - balance("elkilany2020") == pytest.approx(4.754, abs=1e-3)
+
+
+# --- compiled = NumPy on full runs ---------------------------------------------------------------
+
+ARENA = ["boxes=[{position = [20.0, 6.0], size = [2.0, 1.0], angle = 0.3}]",
+         "walls=[{start = [14.0, -14.0], end = [24.0, -8.0], thickness = 0.3}]"]  # fmt: skip
+
+
+def assert_same(s, felt=True):
+    a = run_scenario(s, backend="numpy").trajectory
+    b = run_scenario(s, backend="numba").trajectory
+    assert np.abs(a.pos - b.pos).max() <= 1e-9  # [m]
+    assert np.abs(a.vel - b.vel).max() <= 1e-9  # [m/s]
+    assert a.collisions == b.collisions
+    if felt:  # some robot came within the repulsive region of a wall or box
+        flat = a.pos.reshape(-1, 2)
+        r, _ = shape_offsets(flat, np.zeros_like(flat), s.shapes())
+        assert np.hypot(r[..., 0], r[..., 1]).min() < s.field.d_lim_obstacle
+    return a
+
+
+@pytest.mark.parametrize("controller", ["pid", "smc"])
+@pytest.mark.parametrize("field", FIELDS)
+def test_a_run_with_walls_and_boxes_agrees_between_the_backends(field, controller):
+    s = load_scenario("paper", [f"field.kind={field}", f"controller.kind={controller}", *ARENA,
+                                "duration=25.0"])  # fmt: skip
+    assert_same(s)
+
+
+def test_walls_through_the_cell_grid_agree_with_numpy():
+    """A finite sensing range: the compiled cell grid against the NumPy all-pairs reference."""
+    s = load_scenario("corridor", ["duration=12.0", "robots.count=8"])
+    assert math.isfinite(s.field.sensing_range)
+    assert_same(s)
+
+
+def test_walls_in_an_imperfect_world_agree_with_numpy():
+    """Range noise scales the sensed distance to a wall like an obstacle's, on both backends."""
+    s = load_scenario("paper", ["field.kind=olfati2006", *ARENA, "duration=25.0",
+                                "sensing.range_noise=0.05", "sensing.dropout=0.1"])  # fmt: skip
+    assert_same(s)
