@@ -47,12 +47,13 @@ def place_random(count: int, region, min_spacing: float, seed: int, *, posts=Non
     near = _near(region, min_spacing, posts, np.asarray(shapes, float).reshape(-1, 6))
     while n < count:
         if thrown >= limit:
-            inside = [names[j] for j in np.flatnonzero(near)[:4] if j < len(names)]
-            taken = f" ({', '.join(inside)} take room in it)" if inside else ""
+            inside = ", ".join(names[j] for j in np.flatnonzero(near)[:4] if j < len(names))
             raise ConfigError(
                 f"robots.region {region} cannot hold robots.count = {count} robots at least "
-                f"robots.min_spacing = {min_spacing:g} m apart{taken} (placed {n} after {thrown} "
-                "tries): enlarge robots.region or lower robots.count or robots.min_spacing"
+                f"robots.min_spacing = {min_spacing:g} m apart"
+                + (f" and from {inside}" if inside else "")
+                + f" (placed {n} after {thrown} tries): enlarge robots.region, lower robots.count "
+                "or robots.min_spacing" + (f", or move {inside}" if inside else "")
             )
         darts = rng.uniform((x0, y0), (x1, y1), size=(BLOCK, 2))
         clear = _clear(darts, min_spacing, posts[near[: len(posts)]], _shapes_near(shapes, near,

@@ -88,7 +88,7 @@ def test_overrides_parse_toml_values():
         (["model", "paper", "--set", "plant.mass=-1"], "plant.mass must be > 0"),
         (["model", "paper", "--set", "robots.initial=[[0, 0], [0, 0]]"], "overlap"),
         (["model", "paper", "--set", "robots.initial=[[nan, 0]]"], "finite"),
-        (["model", "nosuch"], "neither a bundled scenario ('fig6a_obstacles', "),
+        (["model", "nosuch"], "neither a bundled scenario ('corridor', 'fig6a_obstacles', "),
     ],
 )
 def test_cli_errors_are_one_line_without_traceback(args, message):
