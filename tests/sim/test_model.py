@@ -62,7 +62,7 @@ def test_xml_round_trips():
 
 def test_models_found_and_shipped_in_wheel(tmp_path):
     """The MJCF fragments are found, and a built wheel contains them under mjswarm/models."""
-    for name in ("arena.xml", "robot.xml", "obstacle.xml", "target.xml"):
+    for name in ("arena.xml", "robot.xml", "obstacle.xml", "target.xml", "box.xml"):
         assert mujoco.MjSpec.from_file(model_path(name))
     import subprocess
     import sys
@@ -86,7 +86,7 @@ def test_models_found_and_shipped_in_wheel(tmp_path):
     )
     (wheel,) = tmp_path.glob("mjswarm-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    for name in ("arena.xml", "robot.xml", "obstacle.xml", "target.xml"):
+    for name in ("arena.xml", "robot.xml", "obstacle.xml", "target.xml", "box.xml"):
         assert f"mjswarm/models/{name}" in names
     assert "mjswarm/scenarios/paper.toml" in names
 
@@ -302,3 +302,27 @@ def test_the_floor_holds_every_start_obstacle_and_the_target():
     s = load_scenario("swarm1000")
     far = max(abs(c) for p in s.robots.initial for c in p)
     assert build_model(s).geom_size[0, 0] >= far + FLOOR_MARGIN
+
+
+def test_walls_and_boxes_are_blocks_of_their_true_size_and_turn():
+    """A wall and a turned box: MuJoCo's world corners of each block are the scenario's."""
+    from mjswarm.output.walls import corners
+
+    s = load_scenario("paper", ["walls=[{start = [20.0, -10.0], end = [26.0, -2.0], "
+                                "thickness = 0.5}]", "boxes=[{position = [10.0, -5.0], "
+                                "size = [2.0, 1.0], angle = 0.5}]"])  # fmt: skip
+    model = build_model(s)
+    data = initial_data(model)
+    mujoco.mj_forward(model, data)
+    for name, shape in zip(("wall0/block", "box0/block"), s.shapes(), strict=True):
+        g = model.geom(name)
+        assert g.type[0] == mujoco.mjtGeom.mjGEOM_BOX and g.contype[0] == 2  # robots touch it
+        half = model.geom_size[g.id]
+        local = np.array([[1, -1], [1, 1], [-1, 1], [-1, -1]]) * half[:2]
+        rot = data.geom_xmat[g.id].reshape(3, 3)[:2, :2]
+        world = data.geom_xpos[g.id][:2] + local @ rot.T
+        np.testing.assert_allclose(world, corners(shape), atol=1e-9)
+        assert half[2] == 0.5 and abs(data.geom_xpos[g.id][2] - 0.5) < 1e-12  # [m] on the floor
+    ends = np.array([[20.0, -10.0], [26.0, -2.0]])
+    assert np.isclose(np.linalg.norm(ends[1] - ends[0]), 2 * model.geom_size[model.geom(
+        "wall0/block").id][0])  # fmt: skip
