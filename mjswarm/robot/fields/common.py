@@ -15,9 +15,15 @@ Coincident points (``d = 0``: self pairs, robots on top of each other or of an o
 direction and contribute nothing, which guards every division. Everything here is a plain
 function over float arrays (vectorised over ``(N, K)`` pairs): the readable NumPy reference. The
 compiled engine computes the same per pair (:mod:`mjswarm.robot.onboard`).
+
+Walls and boxes are sensed at their nearest point, one point obstacle per robot whose ``r``
+changes at the normal part of the robot's velocity on a side (:func:`shape_offsets`,
+``docs/walls.md``).
 """
 
 from __future__ import annotations
+
+import inspect
 
 import numpy as np
 
@@ -172,8 +178,6 @@ def as_shapes(shapes):
 
 def accepts_shapes(field) -> bool:
     """Whether a field's ``reference`` takes walls and boxes itself (``shapes=`` keyword)."""
-    import inspect
-
     try:
         return "shapes" in inspect.signature(field.reference).parameters
     except (TypeError, ValueError):
