@@ -65,6 +65,25 @@ def test_an_installed_plugin_runs_through_run_on_both_backends(site, tmp_path):
     assert (d < d0 - 20.0).all()  # the springs pulled every robot towards the target
 
 
+def test_an_installed_plugin_senses_walls_and_boxes_on_both_backends(site, tmp_path):
+    """Its obstacle kernel at each block's nearest point (compiled) and its reference with each
+    nearest point as a point obstacle (NumPy): docs/walls.md."""
+    arena = ["--set", "boxes=[{position = [20.0, 6.0], size = [2.0, 1.0], angle = 0.3}]", "--set",
+             "walls=[{start = [14.0, -14.0], end = [24.0, -8.0], thickness = 0.3}]"]  # fmt: skip
+    mjswarm(site, tmp_path, "run", *KINDS, *arena, "--json", "--out", "c")
+    mjswarm(site, tmp_path, "run", *KINDS, *arena, "--backend", "numpy", "--json", "--out", "n")
+    compiled, _ = Trajectory.load(str(tmp_path / "c/trajectory.npz"))
+    reference, _ = Trajectory.load(str(tmp_path / "n/trajectory.npz"))
+    np.testing.assert_allclose(compiled.pos, reference.pos, rtol=0, atol=1e-9)
+    from mjswarm.robot.fields.common import shape_offsets
+    from mjswarm.scenarios import load_scenario
+
+    shapes = load_scenario("paper", [arena[1], arena[3]]).shapes()
+    flat = compiled.pos.reshape(-1, 2)
+    r, _ = shape_offsets(flat, np.zeros_like(flat), shapes)
+    assert np.hypot(r[..., 0], r[..., 1]).min() < 5.752  # within the blocks' regions
+
+
 def test_an_installed_plugin_runs_through_a_sweep_and_the_environment(site, tmp_path):
     (tmp_path / "s.toml").write_text(
         'base = "paper"\n[set]\nduration = 2.0\n"field.kind" = "spring"\n'
