@@ -25,7 +25,7 @@ import dm_env
 import numpy as np
 from dm_control.rl import control
 
-from mjswarm.robot.fields import clip_speed
+from mjswarm.robot.fields import clip_speed, common
 from mjswarm.robot.plant import saturate_norm
 
 
@@ -33,9 +33,10 @@ def field_reference(env: control.Environment) -> tuple[np.ndarray, np.ndarray]:
     """The field's ``(v_ref, dv_ref)`` (N, 2) at the environment's current state, clipped."""
     task, physics = env.task, env.physics
     s = task.scenario
-    v_ref, dv_ref = s.field.reference(
-        physics.positions(), physics.velocities(), task.target, task.obstacle_pos, d_des=task.d_des
-    )
+    v_ref, dv_ref = common.field_reference(  # walls and boxes too (docs/walls.md)
+        s.field, physics.positions(), physics.velocities(), task.target, task.obstacle_pos,
+        s.shapes(), task.d_des,
+    )  # fmt: skip
     return clip_speed(v_ref, dv_ref, s.plant.max_speed)
 
 
