@@ -108,13 +108,31 @@ def run_metrics(pos: ArrayLike, vel: ArrayLike, d: float, *, radius: float, kapp
     return out
 
 
+def working(pos: ArrayLike, failed: ArrayLike, target: ArrayLike, r: float) -> dict:
+    """The formation of the robots that still work, at positions (N, 2) [m] with ``failed``
+    (N,) bool: ``robots`` (how many work), ``components`` of their proximity graph (links
+    shorter than ``r`` [m]; 0 without a working robot) and ``target_min``, the distance [m] of
+    the working robot nearest to the ``target`` (2,) [m] (``None`` without one). The
+    failure-tolerance study calls a run intact when ``components == 1`` and ``target_min``
+    is within ``d`` (``docs/robustness.md``)."""
+    pos = np.asarray(pos, dtype=float)[~np.asarray(failed, dtype=bool)]
+    n = len(pos)
+    near = float(np.min(np.hypot(*(pos - np.asarray(target, float)).T))) if n else None
+    return {"robots": n, "components": components(n, proximity_pairs(pos, r)) if n else 0,
+            "target_min": near}  # fmt: skip
+
+
 def of_run(scenario, traj) -> dict:
-    """The summary's ``robustness`` of a run of ``scenario``: :func:`run_metrics` and, with
-    faults, the robots failed by the end of the recorded trajectory ``traj`` by mode."""
+    """The summary's ``robustness`` of a run of ``scenario``: :func:`run_metrics`, the
+    :func:`working` robots' formation at the last sample and, with faults, the robots failed
+    by the end of the recorded trajectory ``traj`` by mode."""
     s = scenario
-    out = run_metrics(traj.pos, traj.vel, s.formation.desired_distance, radius=s.plant.radius)
+    d = s.formation.desired_distance
+    out = run_metrics(traj.pos, traj.vel, d, radius=s.plant.radius)
+    failed = np.zeros(s.n_robots, dtype=bool)
     if s.faults.active:
         when, mode = fault_schedule(s.faults, s.n_robots, s.seed, s.timestep)
-        failed = mode[when <= round(traj.t[-1] / s.timestep)]
-        out["failed"] = {m: int(np.sum(failed == k + 1)) for k, m in enumerate(MODES)}
+        failed = when <= round(traj.t[-1] / s.timestep)
+        out["failed"] = {m: int(np.sum(mode[failed] == k + 1)) for k, m in enumerate(MODES)}
+    out["working"] = working(traj.pos[-1], failed, s.target.position, KAPPA * d)
     return out

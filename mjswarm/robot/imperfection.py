@@ -89,13 +89,17 @@ class Fault:
 
 @dataclass(frozen=True)
 class Faults:
-    """Failures: the ``listed`` ones, and random ones at ``rate`` per robot-second (each robot's
-    first failure time exponential, its mode drawn uniformly from ``modes``). A robot fails once:
-    at its earliest listed or drawn failure."""
+    """Failures: the ``listed`` ones, random ones at ``rate`` per robot-second (each robot's
+    first failure time exponential, its mode drawn uniformly from ``modes``), and a ``fraction``
+    of the robots (the nearest whole number, chosen by the seed) failing together at time ``at``
+    (mode drawn from ``modes``: the failure-tolerance study). A robot fails once: at its
+    earliest listed or drawn failure."""
 
     listed: tuple[Fault, ...] = ()
     rate: float = 0.0  # [1/(robot s)]
     modes: tuple[str, ...] = ("stop",)
+    fraction: float = 0.0  # [-] of the robots failing at ``at``
+    at: float = 0.0  # [s] when the ``fraction`` fails
 
     def __post_init__(self) -> None:
         if not isinstance(self.listed, list | tuple):
@@ -108,10 +112,16 @@ class Faults:
                               f"got {show(self.modes)}")  # fmt: skip
         modes = tuple(_mode(f"faults.modes[{k}]", m) for k, m in enumerate(self.modes))
         object.__setattr__(self, "modes", modes)
+        number("faults.fraction", self.fraction, low=0.0, strict=False, high=1.0)
+        number("faults.at", self.at, low=0.0, strict=False, high=1e6)
 
     @property
     def active(self) -> bool:
-        return bool(self.listed) or self.rate > 0
+        return bool(self.listed) or self.rate > 0 or self.fraction > 0
+
+    def count(self, n_robots: int) -> int:
+        """Robots of the ``fraction``: the nearest whole number of ``fraction n_robots``."""
+        return min(math.floor(self.fraction * n_robots + 0.5), n_robots)
 
 
 def _fault(k: int, value) -> Fault:
@@ -172,6 +182,11 @@ def fault_schedule(faults: Faults, n_robots: int, seed: int, dt: float):
             pick = int(noise.uniform(key, noise.FAULT_MODE, 0, i) * len(faults.modes))
             t = -math.log1p(-u) / faults.rate
             candidates.append((i, t, MODES.index(faults.modes[pick]) + 1))
+    if faults.fraction > 0:  # the robots with the smallest draws, so a larger fraction adds some
+        draws = [noise.uniform(key, noise.FAULT_TIME, 1, i) for i in range(n_robots)]
+        for i in np.argsort(draws, kind="stable")[: faults.count(n_robots)]:
+            pick = int(noise.uniform(key, noise.FAULT_MODE, 1, int(i)) * len(faults.modes))
+            candidates.append((int(i), faults.at, MODES.index(faults.modes[pick]) + 1))
     for i, t, code in candidates:
         k = math.ceil(t / dt - 1e-9)
         if k < when[i]:

@@ -18,6 +18,15 @@ def sweep_command(*, file, db, dry_run, sample, report, by, out, json, export, w
         raise ValueError("--workers is for local processes: give --workers or --scheduler")
     if export is not None and not export.strip():
         raise ValueError(f"--export needs a .csv or .parquet file, got {export!r}")
+    from mjswarm.sweep.study import STUDIES, study_command
+
+    if file in STUDIES:  # a few sweeps reported together (mjswarm.sweep.study)
+        if by or json or export is not None:
+            raise ValueError(f"{file} is a study: --by, --json and --export are for one sweep "
+                             "(export its parts' databases with the sweep's own name)")  # fmt: skip
+        return _interruptible(lambda: study_command(
+            file, folder=db, dry_run=dry_run, report=report, out=out, workers=workers,
+            scheduler=scheduler, retry_failed=retry_failed, quiet=quiet), db or file)  # fmt: skip
     sweep = load_sweep(file)
     db_path = Path(db) if db else default_db_path(sweep)
     if dry_run:
@@ -26,9 +35,23 @@ def sweep_command(*, file, db, dry_run, sample, report, by, out, json, export, w
     if report or export is not None:
         report_sweep(sweep, db_path, report=report, by=by, out=out, as_json=json, export=export)
         return 0
-    try:
+    def run():
         stats = run_sweep(sweep, db_path, workers=workers, scheduler=scheduler,
                           retry_failed=retry_failed, progress=not quiet)  # fmt: skip
+        print(stats.describe(sweep.name, db_path))
+        hint = stats.failure_hint()
+        if hint:
+            print(f"mjswarm: {hint}", file=sys.stderr)
+            return 1
+        return 0
+
+    return _interruptible(run, db_path)
+
+
+def _interruptible(work, db_path) -> int:
+    """``work()``'s status; 130 / 143 on SIGINT / SIGTERM, saying where the finished runs are."""
+    try:
+        return work()
     except KeyboardInterrupt as e:
         signum = getattr(e, "signum", signal.SIGINT)
         print(
@@ -37,9 +60,3 @@ def sweep_command(*, file, db, dry_run, sample, report, by, out, json, export, w
             file=sys.stderr,
         )
         return 128 + signum
-    print(stats.describe(sweep.name, db_path))
-    hint = stats.failure_hint()
-    if hint:
-        print(f"mjswarm: {hint}", file=sys.stderr)
-        return 1
-    return 0

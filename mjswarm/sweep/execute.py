@@ -67,6 +67,14 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("nn_max", "REAL", "largest final nearest-neighbour distance [m]"),
     ("robot_contacts", "INTEGER", "contact onsets between two robots"),
     ("settled_at", "REAL", "time from which every robot stays below 0.05 m/s for 5 s [s]"),
+    ("achieved", "INTEGER", "1: the final formation passed the summary's verdict"),
+    ("safety", "REAL", "SwarmLab's 1 - collisions / pairs (the worst sample)"),
+    ("order_final", "REAL", "final mean cosine between neighbours' velocities"),
+    ("union_final", "REAL", "final (N - components) / (N - 1) of the proximity graph"),
+    ("vicsek_final", "REAL", "final Vicsek order parameter"),
+    ("n_failed", "INTEGER", "robots failed by the end"),
+    ("working_components", "INTEGER", "final components of the working robots' graph"),
+    ("working_target_min", "REAL", "final distance of the nearest working robot to the target [m]"),
 )
 METRIC_NAMES = tuple(m[0] for m in METRICS)
 
@@ -163,6 +171,15 @@ def run_metrics(summary: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
     m["nn_max"] = nn["max"] if nn else None
     m["robot_contacts"] = lattice.get("robot_contacts") if lattice else None
     m["settled_at"] = lattice.get("settled_at") if lattice else None
+    m["achieved"] = int(summary["formation"]["achieved"]) if summary.get("formation") else None
+    rob = summary.get("robustness") or {}  # absent from summaries made before issue 25
+    m["safety"] = rob.get("safety")
+    for k in ("order", "union", "vicsek"):
+        m[f"{k}_final"] = (rob.get(k) or {}).get("final")
+    m["n_failed"] = sum(rob["failed"].values()) if "failed" in rob else (0 if rob else None)
+    work = rob.get("working") or {}
+    m["working_components"] = work.get("components")
+    m["working_target_min"] = work.get("target_min")
     return m
 
 

@@ -51,6 +51,14 @@ _INFO = (
     Metric("robot_contacts", "robot-robot contacts in the run", ""),
     Metric("settled_at", "settled at the target from (max speed < 0.05 m/s for 5 s)", "s"),
     Metric("collisions", "contact onsets", ""),
+    Metric("achieved", "final formation achieved", "", better="higher"),
+    Metric("safety", "safety (1 - collisions / pairs)", "", better="higher"),
+    Metric("order_final", "final neighbours' velocity order", "", better=None),
+    Metric("union_final", "final union of the proximity graph", "", better="higher"),
+    Metric("vicsek_final", "final Vicsek order", "", better=None),
+    Metric("n_failed", "robots failed", ""),
+    Metric("working_components", "final components of the working robots", ""),
+    Metric("working_target_min", "nearest working robot to the target", "m"),
 )
 METRIC_INFO: dict[str, Metric] = {m.name: m for m in _INFO}
 

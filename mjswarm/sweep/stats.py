@@ -139,3 +139,9 @@ def _compare(metric: str, a: str, b: str, both: list[tuple[float, float]]) -> Pa
         if live.size < 6:
             note = f"only {live.size} non-tied draws: p cannot fall below {2 / 2**live.size:.3g}"
     return Paired(metric, a, b, tuple(float(v) for v in d), int(tie.sum()), share, p, note)
+
+
+def compare(metric: str, a: str, b: str, both: list[tuple[float, float]]) -> Paired:
+    """``metric`` of ``a`` against ``b`` over paired values ``[(a_k, b_k), ...]``: differences,
+    ties, the share where ``a`` is better and the Wilcoxon p (as :func:`paired`)."""
+    return _compare(metric, a, b, both)

@@ -613,3 +613,35 @@ def test_metre_grid():
     x_labels = [t for t in texts if t.startswith("x ")]
     assert len(x_labels) <= scale.MAX_LABELS and "x 0 m" in x_labels
     assert all(-12.3 <= x <= 40.0 and -7.0 <= y <= 9.5 for x, y in spots)
+
+
+def test_the_imperfect_world_is_recorded(tmp_path):
+    """Sensed positions, dropped links and failed robots, read back from the .rrd, are those of
+    :class:`mjswarm.sim.sensed.SensedWorld` (issue 25)."""
+    from mjswarm.sim.sensed import SensedWorld
+
+    scenario = load_scenario("paper", [
+        "duration=3.0", "sensing.position_noise=0.2", "sensing.dropout=0.5",
+        "sensing.latency=0.05", "faults.listed=[{robot = 1, time = 1.0, mode = \"stop\"}]"])  # fmt: skip
+    path = tmp_path / "imperfect.rrd"
+    with Recording(rrd=str(path)) as rec:
+        logger = rec.run_logger("pid", scenario)
+        result = run_scenario(scenario, chunk_observers=[logger])
+        logger.finish(result)
+    chunks, traj = read_rrd(path), result.trajectory
+    ks = expected_steps(len(traj.t), 10)
+    sensed = SensedWorld.of(scenario).sense(traj.t, traj.pos, ks)
+    _, k, rows = temporal(chunks, "/runs/pid/arena/sensed", "Points2D:positions")
+    np.testing.assert_array_equal(k, ks)
+    np.testing.assert_array_equal(np.asarray(rows, np.float32), sensed.pos.astype(np.float32))
+    assert np.abs(sensed.pos - traj.pos[ks]).max() > 0.3  # noisy: not the true positions
+    _, _, strips = temporal(chunks, "/runs/pid/arena/dropped_links", "LineStrips2D:strips")
+    assert [len(s) for s in strips] == [len(d) for d in sensed.dropped]
+    assert 0.3 < sum(map(len, strips)) / (3 * len(ks)) < 0.7  # about half the 3 links
+    _, kf, failed = temporal(chunks, "/runs/pid/arena/failed", "Points2D:positions")
+    _, _, labels = temporal(chunks, "/runs/pid/arena/failed", "Points2D:labels")
+    for kk, row, lab in zip(kf, failed, labels, strict=True):
+        want = [[*traj.pos[kk, 1]]] if traj.t[kk] >= 1.0 - 1e-9 else []
+        np.testing.assert_array_equal(np.asarray(row, np.float32).reshape(-1, 2),
+                                      np.asarray(want, np.float32).reshape(-1, 2))  # fmt: skip
+        assert lab == (["stop"] if want else [])

@@ -137,6 +137,9 @@ class RunLogger:
         self.family: int | None = None
         self.colors = palette.robot_rgbs(n)
         self._arena_every: int | None = None  # fixed by the first chunk (needs the run length)
+        from mjswarm.output.recording.impaired import ImpairedLayer  # issue 25: sensed, failed
+
+        self._impaired = ImpairedLayer.of(scenario)
         self._done = 0  # samples [0, _done) have been seen
         self._prev_pos: np.ndarray | None = None
         self._n_collisions = 0
@@ -216,6 +219,8 @@ class RunLogger:
             )
             dark = (self.colors * 0.6).astype(np.uint8)
             log(self.path("arena", "force"), rr.Arrows2D.from_fields(colors=dark), static=True)
+        if self._impaired is not None:
+            self._impaired.log_styles(self._stream, self.path)
 
     def _series_colors(self, count: int) -> np.ndarray:
         """Colours of ``count`` aggregate series: shades of the run's family (family 0 alone)."""
@@ -335,6 +340,8 @@ class RunLogger:
             idx,
             rr.Points2D.columns(positions=flat).partition(per_row),
         )
+        if self._impaired is not None:  # the imperfect world (issue 25)
+            self._impaired.log(self._stream, self.path, traj, ks, idx)
         seg = np.stack([prev, pos], axis=2).reshape(-1, 2, 2)
         send(
             self.path("arena", "paths"), idx, rr.LineStrips2D.columns(strips=seg).partition(per_row)
