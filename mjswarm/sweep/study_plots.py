@@ -74,8 +74,9 @@ def heatmap(s: dict[str, Any], base: str, path: Path) -> Path:
         ax.set_xticks(range(len(labels)), labels, rotation=35, ha="right", fontsize=8)
         fig.colorbar(im, ax=ax, shrink=0.9).ax.tick_params(labelsize=8)
         ax.set_title(title, fontsize=9)
+    seeds = max(c["paired"]["seeds"] for c in noise)
     fig.suptitle(f"{base}: degradation under sensing noise, latency and link dropout "
-                 f"({max(c['paired']['seeds'] for c in noise)} seeds a cell)", fontsize=10)  # fmt: skip
+                 f"({seeds} seeds a cell)", fontsize=10)  # fmt: skip
     return save(fig, path)
 
 

@@ -207,9 +207,9 @@ def markdown(name: str, summary: dict[str, Any], figures: list[Path]) -> str:
                       "|" + "---|" * len(head)]  # fmt: skip
             for c in (c for c in s["cells"] if c["field"] == field):
                 pid, smc, pr = c["pid"], c["smc"], c["paired"]
-                row = [c["label"], str(pr["seeds"]),
-                       f"{_pct(pid['success'])} / {_pct(smc['success'])}", _p(pr["success"]),
-                       f"{_pct(pid['intact'])} / {_pct(smc['intact'])}", _p(pr["intact"])]  # fmt: skip
+                row = [c["label"], str(pr["seeds"])]
+                for flag in ("success", "intact"):
+                    row += [f"{_pct(pid[flag])} / {_pct(smc[flag])}", _p(pr[flag])]
                 for m in metrics:
                     scale = info(m).scale
                     a = None if pid[m] is None else pid[m] * scale

@@ -620,9 +620,10 @@ def test_the_imperfect_world_is_recorded(tmp_path):
     :class:`mjswarm.sim.sensed.SensedWorld` (issue 25)."""
     from mjswarm.sim.sensed import SensedWorld
 
+    fault = 'faults.listed=[{robot = 1, time = 1.0, mode = "stop"}]'
     scenario = load_scenario("paper", [
         "duration=3.0", "sensing.position_noise=0.2", "sensing.dropout=0.5",
-        "sensing.latency=0.05", "faults.listed=[{robot = 1, time = 1.0, mode = \"stop\"}]"])  # fmt: skip
+        "sensing.latency=0.05", fault])  # fmt: skip
     path = tmp_path / "imperfect.rrd"
     with Recording(rrd=str(path)) as rec:
         logger = rec.run_logger("pid", scenario)
