@@ -35,8 +35,9 @@ class ImpairedLayer:
             colors=[SENSED_RGB], radii=0.4 * self.radius), static=True)  # fmt: skip
         stream.log(path("arena", "dropped_links"), rr.LineStrips2D.from_fields(
             colors=[DROPPED_RGB], radii=0.04), static=True)  # fmt: skip
-        stream.log(path("arena", "failed"), rr.Points2D.from_fields(
-            colors=[FAILED_RGB], radii=1.8 * self.radius, show_labels=True), static=True)  # fmt: skip
+        ring = rr.Points2D.from_fields(colors=[FAILED_RGB], radii=1.8 * self.radius,
+                                       show_labels=True)  # fmt: skip
+        stream.log(path("arena", "failed"), ring, static=True)
 
     def log(self, stream, path, traj, ks: np.ndarray, idx) -> None:
         """Samples ``ks`` (indices into ``traj``, the samples up to ``ks[-1]`` recorded)."""
