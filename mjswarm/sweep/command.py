@@ -35,6 +35,7 @@ def sweep_command(*, file, db, dry_run, sample, report, by, out, json, export, w
     if report or export is not None:
         report_sweep(sweep, db_path, report=report, by=by, out=out, as_json=json, export=export)
         return 0
+
     def run():
         stats = run_sweep(sweep, db_path, workers=workers, scheduler=scheduler,
                           retry_failed=retry_failed, progress=not quiet)  # fmt: skip

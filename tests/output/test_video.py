@@ -796,3 +796,30 @@ def test_the_writer_encodes_through_imageio_with_one_thread_and_the_veryfast_pre
     settings = data[data.index(b"x264 - core") :].split(b"\x00")[0]
     assert b" threads=1 " in settings and b" ref=1 " in settings and b" subme=2 " in settings
     assert iio.improps(path, plugin="pyav").shape == (3, 720, 1280, 3)
+
+
+def test_failed_robots_are_marked_from_their_failure_on(tmp_path):
+    """Robot 1 stops at 1 s: a red ring round its disc from then on, never before, and no red
+    ring on the others (issue 25), read back from the decoded mp4."""
+    fault = 'faults.listed=[{robot = 1, time = 1.0, mode = "stop"}]'
+    result = run_scenario(load_scenario("paper", ["duration=2.0", fault]))
+    out = tmp_path / "failed.mp4"
+    video.render_video(result, out, width=320, height=240, camera="fixed")
+    frames = read_frames(out)
+    s, tr = result.scenario, result.trajectory
+    times = video.frame_times(float(tr.t[-1]), FPS)
+    pos = video.sample_positions(tr.t, tr.pos, times)
+    views = video.camera_views(pos, fps=FPS, aspect=320 / 240, camera="fixed", scenario=s,
+                               all_pos=tr.pos[::2])  # fmt: skip
+
+    def red_near(frame, xy, reach=8):
+        c, r = np.round(xy).astype(int)
+        patch = frame[max(r - reach, 0) : r + reach + 1, max(c - reach, 0) : c + reach + 1]
+        r, g, b = np.moveaxis(patch.astype(int), -1, 0)  # saturated red (the codec shifts it)
+        return int(np.sum((r > 160) & (g < 90) & (b < 90)))
+
+    for k in range(len(frames)):
+        px = video.project_top(views, 0, pos[k], 320, 240)
+        after = times[k] >= 1.0 - 1e-9  # failed from the step of 1 s on
+        assert (red_near(frames[k], px[1]) >= 4) == after, (k, times[k])
+        assert red_near(frames[k], px[0]) < 4 and red_near(frames[k], px[2]) < 4, k

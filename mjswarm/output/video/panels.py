@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mjswarm import palette
-from mjswarm.output.video import gl, raster
+from mjswarm.output.video import failures, gl, raster
 from mjswarm.output.video.camera import Views, camera_views, project_top, sample_positions
 from mjswarm.output.video.scene import Decorations, Overlay, Scene, formation_polylines
 
@@ -82,7 +82,8 @@ def render_background(scenario, views: Views, width: int, height: int) -> np.nda
     from mjswarm.sim.model import build_model, floor_half_size
 
     # one robot is enough for a model (hidden below); the background of 1000 costs that of 1
-    bare = dataclasses.replace(scenario, robots=Robots(initial=scenario.robots.initial[:1]))
+    bare = dataclasses.replace(scenario, robots=Robots(initial=scenario.robots.initial[:1]),
+                               faults=type(scenario.faults)())  # (listed faults name robots)
     model = build_model(bare)
     floor = model.geom("floor").id  # wider than any view of the whole swarm (the frame is 16:9)
     model.geom_size[floor, :2] = max(model.geom_size[floor, 0], 2 * floor_half_size(scenario))
@@ -151,6 +152,7 @@ class FixedPanel:
         scale = height / (2.0 * views.half_height[0])  # [px/m]
         self.radius = max(marker_px(height, s.n_robots), s.plant.radius * scale)
         self.fill = palette.robot_rgbs(s.n_robots)
+        self.failed = failures.failed_at(s, self.times)  # issue 25: (F, N) failed robots
         path_width = max(2, round(height / 160))
         self.path_offsets = raster.square_offsets(path_width)
         self.path_spacing = path_width / 2  # [px] between brush stamps
@@ -266,6 +268,8 @@ class FixedPanel:
             raster.stamp(out, pts, rgb, offsets)
         pts = self.robot_px[k]
         raster.stamp_markers(out, pts, self.fill, self.radius, RIM_PX, raster.BACKGROUND)
+        if self.failed is not None:  # issue 25: failed robots grey in a red ring
+            failures.mark_failed(out, pts, self.failed[k], self.radius)
         if self._overlay is None:
             self._overlay = Overlay(self.height)
         line = status_line(float(self.times[k]), self.phase[k], self.speed)
