@@ -82,8 +82,8 @@ def render_background(scenario, views: Views, width: int, height: int) -> np.nda
     from mjswarm.sim.model import build_model, floor_half_size
 
     # one robot is enough for a model (hidden below); the background of 1000 costs that of 1
-    bare = dataclasses.replace(scenario, robots=Robots(initial=scenario.robots.initial[:1]),
-                               faults=type(scenario.faults)())  # (listed faults name robots)
+    one = Robots(initial=scenario.robots.initial[:1])  # and no faults: listed ones name robots
+    bare = dataclasses.replace(scenario, robots=one, faults=type(scenario.faults)())
     model = build_model(bare)
     floor = model.geom("floor").id  # wider than any view of the whole swarm (the frame is 16:9)
     model.geom_size[floor, :2] = max(model.geom_size[floor, 0], 2 * floor_half_size(scenario))
