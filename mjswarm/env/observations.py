@@ -54,13 +54,17 @@ def observation_specs(n_robots: int, k_neighbours: int, k_obstacles: int) -> Ord
     return OrderedDict((key, specs.Array(shapes[key], np.float64, name=key)) for key in KEYS)
 
 
-def nearest_sensed(rel: np.ndarray, k: int, sensing_range: float, exclude_self: bool):
+def nearest_sensed(rel: np.ndarray, k: int, sensing_range: float, exclude_self: bool,
+                   lost: np.ndarray | None = None):  # fmt: skip
     """Indices (N, k) of the ``k`` nearest sensed points by the displacements ``rel`` (N, M, 2)
-    [m] from each robot, and their mask (N, k) (1.0 sensed, 0.0 padding; padded index 0)."""
+    [m] from each robot, and their mask (N, k) (1.0 sensed, 0.0 padding; padded index 0);
+    ``lost`` (N, M) bool: points not sensed whatever their distance."""
     n, m = rel.shape[:2]
     dist = np.sqrt(np.sum(rel * rel, axis=2))
     if exclude_self:
         dist[np.arange(n), np.arange(n)] = np.inf
+    if lost is not None:
+        dist[lost] = np.inf
     dist = np.where(dist <= sensing_range, dist, np.inf)
     if m < k:  # fewer candidates than slots: pad with unsensed ones
         dist = np.pad(dist, ((0, 0), (0, k - m)), constant_values=np.inf)
@@ -78,6 +82,7 @@ def observe(
     k_neighbours: int,
     k_obstacles: int,
     sensing_range: float = np.inf,
+    lost: np.ndarray | None = None,
 ) -> OrderedDict:
     """Every robot's observation (see the module docstring).
 
@@ -86,12 +91,14 @@ def observe(
         target: the target (2,) [m]; obstacles: (M, 2) [m], M may be 0.
         k_neighbours, k_obstacles: the slots K and K_o.
         sensing_range: farther neighbours and obstacles are not sensed [m].
+        lost: (N, N) bool, robot ``j`` not sensed by ``i`` (a lost link, a vanished robot:
+            :mod:`mjswarm.env.impaired`).
     """
     n = len(pos)
     obstacles = np.asarray(obstacles, float).reshape(-1, 2)
     rel = pos[None, :, :] - pos[:, None, :]  # [i, j] = p_j - p_i
     rel_vel = vel[None, :, :] - vel[:, None, :]
-    idx, mask = nearest_sensed(rel, k_neighbours, sensing_range, exclude_self=True)
+    idx, mask = nearest_sensed(rel, k_neighbours, sensing_range, exclude_self=True, lost=lost)
     rows = np.arange(n)[:, None]
     neighbours = np.concatenate([rel[rows, idx], rel_vel[rows, idx]], axis=2) * mask[:, :, None]
     rel_o = obstacles[None, :, :] - pos[:, None, :]

@@ -330,6 +330,21 @@ class SwarmPhysics(dm_mujoco.Physics):
         """Robot velocities (N, 2) [m/s] (a copy)."""
         return self.data.qvel.reshape(-1, 2).copy()
 
+    sensed_states = None  # mjswarm.env.impaired.SensedStates of the task's observations
+
+    def _steps(self, m, d, nstep: int) -> None:
+        """``mj_step`` ``nstep`` times; for observations of an imperfect world (issue 25) in
+        pieces that end at the states they need, each recorded."""
+        states = self.sensed_states
+        if states is None:
+            mujoco.mj_step(m, d, nstep)
+            return
+        k = round(d.time / m.opt.timestep)
+        for piece in states.pieces(k, nstep):
+            mujoco.mj_step(m, d, piece)
+            k += piece
+            states.record(k, d.qpos.reshape(-1, 2), d.qvel.reshape(-1, 2))
+
     def step(self, nstep: int = 1, *, install_callbacks: bool = True) -> None:
         """``nstep`` physics steps with this physics' callbacks installed around them
         (``install_callbacks=False``: the caller holds the compiled ones for many worlds).
@@ -345,9 +360,9 @@ class SwarmPhysics(dm_mujoco.Physics):
         with self.check_invalid_state():
             if install_callbacks and not self.callbacks_held:
                 with installed_callbacks(*drive.callbacks(), shared=drive.compiled):
-                    mujoco.mj_step(m, d, nstep)
+                    self._steps(m, d, nstep)
             else:
-                mujoco.mj_step(m, d, nstep)
+                self._steps(m, d, nstep)
             texts = list(dict.fromkeys(MUJOCO_WARNINGS))
             MUJOCO_WARNINGS.clear()
         drive.after_step(d)

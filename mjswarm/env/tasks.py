@@ -51,6 +51,7 @@ from mjswarm.robot.fields import clip_speed
 from mjswarm.scenarios.config import Scenario
 
 DV_REFS = ("zero", "difference")
+SENSING = ("scenario", "perfect")  # observations: as the scenario's [sensing] (issue 25), or true
 OUT_OF_BOUNDS = ("clip", "error")
 MAX_SLOTS = 1000  # neighbour / obstacle slots of an observation
 START_TRIES = 1000  # draws of jittered starts before giving up
@@ -76,6 +77,9 @@ class SwarmTask(control.Task):
             :func:`mjswarm.env.load`.
         controller: the speed controller (a registered kind's parameters; default the
             scenario's): velocity mode's tracker, and the expert's in force mode.
+        sensing: ``"scenario"`` (default): in an imperfect world the observations carry the
+            scenario's sensing noise, period, latency, dropout and failed sensors
+            (:mod:`mjswarm.env.impaired`); ``"perfect"``: the true state.
     """
 
     name = ""
@@ -96,6 +100,7 @@ class SwarmTask(control.Task):
         settle_speed: float = rewards.SETTLE_SPEED,
         control_timestep: float | None = None,
         controller=None,
+        sensing: str = "scenario",
     ):
         self.scenario = scenario
         self.controller = scenario.controller if controller is None else controller
@@ -128,6 +133,8 @@ class SwarmTask(control.Task):
         self._collided = False
         self._snapshot = None
         self._sensor = self._lattice = None
+        self.sensing = choice("sensing", sensing, SENSING)
+        self._sensed = None  # the imperfect world's observations (issue 25), made per physics
         self.ended = None  # why the last episode ended early: "collision", "success" or None
 
     # --- dm_control.rl.control.Task ---------------------------------------------------------
@@ -144,6 +151,15 @@ class SwarmTask(control.Task):
             physics.data.qpos[:] = self._jittered_start().ravel()
             physics.data.qvel[:] = 0.0
         physics.drive.reset()
+        if self.sensing == "scenario":  # issue 25: observe what the robots sense
+            from mjswarm.env.impaired import SensedStates
+
+            if self._sensed is None:
+                self._sensed = SensedStates.of(self.scenario)
+            physics.sensed_states = self._sensed
+            if self._sensed is not None:
+                k = round(physics.data.time / physics.model.opt.timestep)
+                self._sensed.record(k, physics.positions(), physics.velocities())
         self._previous = None
         self._collided = False
         self._snapshot = None
@@ -178,6 +194,12 @@ class SwarmTask(control.Task):
             self._snapshot = formation.snapshot(pos, self.d_des, radius=self.scenario.plant.radius)
 
     def get_observation(self, physics: SwarmPhysics) -> OrderedDict:
+        if self._sensed is not None:  # the imperfect world (issue 25)
+            return self._sensed.observe(
+                physics.velocities(), target=self.target, obstacles=self.obstacle_pos,
+                k_neighbours=self.k_neighbours, k_obstacles=self.k_obstacles,
+                sensing_range=self.scenario.field.sensing_range,
+            )  # fmt: skip
         if physics.drive.compiled:  # through the cell grid, compiled (mjswarm.env.sensing)
             if self._sensor is None:
                 s = self.scenario

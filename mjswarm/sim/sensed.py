@@ -37,6 +37,7 @@ class Sensed:
     hidden: np.ndarray  # (K, N) bool: vanished from sensing
     dropped: list[np.ndarray]  # per sample, (D, 2) int: the links lost this update
     update: np.ndarray  # (K,) int: the sensors' update step k_s
+    vel: np.ndarray | None = None  # (K, N, 2) [m/s] sensed velocities (when asked for)
 
 
 class SensedWorld:
@@ -58,20 +59,26 @@ class SensedWorld:
         steps = np.floor(np.asarray(t, float) / self.imp.dt + 0.5)
         return steps[:, None] >= self.when[None, :]
 
+    def _source(self, ks: np.ndarray, t_all: np.ndarray) -> np.ndarray:
+        """The sample of the true state sensed at update steps ``ks``: at or before
+        ``max(k_s - L, 0)``."""
+        steps_all = np.floor(t_all / self.imp.dt + 0.5).astype(np.int64)
+        src = np.maximum(ks - self.imp.latency, 0)
+        return np.clip(np.searchsorted(steps_all, src, side="right") - 1, 0, len(t_all) - 1)
+
     def _positions(self, ks: np.ndarray, t_all: np.ndarray, pos_all: np.ndarray) -> np.ndarray:
         """Sensed positions (K, N, 2) at update steps ``ks`` from the samples (T,), (T, N, 2)."""
-        imp, sigma = self.imp, self.imp.sensing.position_noise
-        steps_all = np.floor(t_all / imp.dt + 0.5).astype(np.int64)
-        src = np.maximum(ks - imp.latency, 0)
-        at = np.clip(np.searchsorted(steps_all, src, side="right") - 1, 0, len(t_all) - 1)
-        out = pos_all[at].astype(float)  # copies
+        sigma = self.imp.sensing.position_noise
+        out = pos_all[self._source(ks, t_all)].astype(float)  # copies
         if sigma > 0:
             out += sigma * _normals(self.key, ks.astype(np.int64), out.shape[1])
         return out
 
-    def sense(self, t_all: np.ndarray, pos_all: np.ndarray, ks: np.ndarray) -> Sensed:
+    def sense(self, t_all: np.ndarray, pos_all: np.ndarray, ks: np.ndarray,
+              vel_all: np.ndarray | None = None) -> Sensed:  # fmt: skip
         """What was sensed at the samples ``ks`` (indices into the recorded times ``t_all``
-        (T,) [s] and positions ``pos_all`` (T, N, 2) [m])."""
+        (T,) [s], positions ``pos_all`` (T, N, 2) [m] and, for the sensed velocities,
+        ``vel_all`` (T, N, 2) [m/s])."""
         imp = self.imp
         t_all = np.asarray(t_all, float)
         steps = np.floor(t_all[ks] / imp.dt + 0.5).astype(np.int64)
@@ -86,7 +93,11 @@ class SensedWorld:
         hidden = sensing_failed & (self.mode == VANISH)[None, :]
         dropped = [self._dropped(spos[r], hidden[r], int(update[r])) for r in range(len(ks))]
         failed = steps[:, None] >= self.when[None, :]
-        return Sensed(spos, failed, hidden, dropped, update)
+        svel = None
+        if vel_all is not None:
+            svel = vel_all[self._source(update, t_all)].astype(float)
+            svel[sensing_failed & (self.mode == STUCK)[None, :]] = 0.0
+        return Sensed(spos, failed, hidden, dropped, update, svel)
 
     def _dropped(self, spos: np.ndarray, hidden: np.ndarray, ks: int) -> np.ndarray:
         """(D, 2) the pairs within the sensing range whose link is lost at update ``ks``."""
