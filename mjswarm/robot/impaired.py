@@ -20,7 +20,10 @@ from mjswarm.robot.jit import jit
 # parameter words of the block
 KEY_HI, KEY_LO, SIGMA, RANGE, DROPOUT, PERIOD, LATENCY, SLOTS = range(8)
 FACTOR, WANDER_STEPS, FILLED, KS, N_ROBOTS, MAX_FORCE, DT, K = range(8, 16)
-PARAMS = 16
+# the noise's per-step words (noise.prefix, two 32-bit halves each), set once per update (per
+# step for the drive's factor) so that a draw per robot or link costs one hash, not two
+PRE_DROPOUT, PRE_RANGE, PRE_TARGET, PRE_OBSTACLE, PRE_FACTOR = 16, 18, 20, 22, 24
+PARAMS = 26
 RANGE_FLOOR = 0.1  # a sensed distance is never below a tenth of the true one
 
 # fault modes (the block's fault_mode words); the names are imperfection.MODES
@@ -46,6 +49,27 @@ def offsets(n, slots):
 def key(imp):
     """The generator's key, stored as two 32-bit halves."""
     return (noise.u64(int(imp[KEY_HI])) << 32) | noise.u64(int(imp[KEY_LO]))
+
+
+@jit
+def _store(imp, at, word):
+    imp[at], imp[at + 1] = word >> 32, word & 0xFFFFFFFF
+
+
+@jit
+def _load(imp, at):
+    return (noise.u64(int(imp[at])) << 32) | noise.u64(int(imp[at + 1]))
+
+
+@jit
+def set_update(imp, ks):
+    """Make step ``ks`` the sensors' update: ``KS`` and the per-update noise words."""
+    imp[KS] = ks
+    k64 = key(imp)
+    _store(imp, PRE_DROPOUT, noise.prefix(k64, noise.DROPOUT, ks))
+    _store(imp, PRE_RANGE, noise.prefix(k64, noise.RANGE, ks))
+    _store(imp, PRE_TARGET, noise.prefix(k64, noise.TARGET_RANGE, ks))
+    _store(imp, PRE_OBSTACLE, noise.prefix(k64, noise.OBSTACLE_RANGE, ks))
 
 
 @jit
@@ -82,16 +106,19 @@ def sense(imp, t, pos, vel, new):
     ks = (k // period) * period
     spos = imp[sensed_at : sensed_at + 2 * n].reshape((n, 2))
     svel = imp[sensed_at + 2 * n : sensed_at + 4 * n].reshape((n, 2))
-    imp[K] = k
+    if imp[FACTOR] > 0.0 and (imp[K] != k or imp[FILLED] == 1.0):
+        _store(imp, PRE_FACTOR, noise.prefix(key(imp), noise.FACTOR, k))
+    imp[K], imp[FILLED] = k, 2.0
     if k != ks and imp[KS] == ks:  # between two updates: what was sensed at ks is held
         return spos, svel
-    imp[KS] = ks
+    set_update(imp, ks)
     src = max(ks - int(imp[LATENCY]), 0) % slots
-    sigma, k64 = imp[SIGMA], key(imp)
+    sigma = imp[SIGMA]
+    pre = noise.prefix(key(imp), noise.POSITION, ks)
     for i in range(n):
         x, y = ring[src, i, 0], ring[src, i, 1]
         if sigma > 0.0:
-            zx, zy = noise.normals(k64, noise.POSITION, ks, i)
+            zx, zy = noise.normals_at(pre, i)
             x, y = x + sigma * zx, y + sigma * zy
         vx, vy = ring[src, i, 2], ring[src, i, 3]
         imp[PARAMS + i] = 0.0
@@ -116,8 +143,8 @@ def held(imp):
 
 
 @jit
-def _factor(k64, stream, ks, b, rho):
-    return max(1.0 + rho * noise.normal(k64, stream, ks, b), RANGE_FLOOR)
+def _factor(pre, b, rho):
+    return max(1.0 + rho * noise.normal_at(pre, b), RANGE_FLOOR)
 
 
 @jit
@@ -126,11 +153,11 @@ def link(imp, i, j):
     both), 0 for a lost link (dropout or a vanished robot)."""
     if imp[PARAMS + i] > 0.0 or imp[PARAMS + j] > 0.0:
         return 0.0
-    ks, k64, b = int(imp[KS]), key(imp), noise.pair(i, j)
-    if imp[DROPOUT] > 0.0 and noise.uniform(k64, noise.DROPOUT, ks, b) < imp[DROPOUT]:
+    b = noise.pair(i, j)
+    if imp[DROPOUT] > 0.0 and noise.uniform_at(_load(imp, PRE_DROPOUT), b) < imp[DROPOUT]:
         return 0.0
     if imp[RANGE] > 0.0:
-        return _factor(k64, noise.RANGE, ks, b, imp[RANGE])
+        return _factor(_load(imp, PRE_RANGE), b, imp[RANGE])
     return 1.0
 
 
@@ -140,8 +167,8 @@ def point(imp, kind, i, m):
     ``m`` (``kind`` 1) this update."""
     if imp[RANGE] <= 0.0:
         return 1.0
-    stream = noise.TARGET_RANGE if kind == 0 else noise.OBSTACLE_RANGE
-    return _factor(key(imp), stream, int(imp[KS]), i | (m << noise.ROBOT_BITS), imp[RANGE])
+    pre = _load(imp, PRE_TARGET if kind == 0 else PRE_OBSTACLE)
+    return _factor(pre, i | (m << noise.ROBOT_BITS), imp[RANGE])
 
 
 @jit
@@ -162,6 +189,8 @@ def actuate(imp, i, t, ux, uy):
             uy = imp[MAX_FORCE] * math.sin(2.0 * math.pi * turn)
     ux, uy = ux + imp[bias_at + 2 * i], uy + imp[bias_at + 2 * i + 1]
     if imp[FACTOR] > 0.0:
-        fx, fy = noise.normals(key(imp), noise.FACTOR, k, i)
+        fresh = imp[K] == k and imp[FILLED] == 2.0  # sense() set this step's word
+        pre = _load(imp, PRE_FACTOR) if fresh else noise.prefix(key(imp), noise.FACTOR, k)
+        fx, fy = noise.normals_at(pre, i)
         ux, uy = ux * (1.0 + imp[FACTOR] * fx), uy * (1.0 + imp[FACTOR] * fy)
     return ux, uy

@@ -76,16 +76,34 @@ def key_of(seed: int) -> int:
 
 
 @jit
+def prefix(key, stream, step):
+    """The word of ``(stream, step)`` under ``key``, shared by every ``b`` of that step: the
+    compiled loop computes it once per step (:func:`bits_at`), not once per robot or link."""
+    return mix(u64(key) ^ u64(step * 16 + stream))
+
+
+@jit
+def bits_at(pre, b):
+    """64 random bits for ``b`` after the :func:`prefix` ``pre``."""
+    return mix(pre ^ u64(b))
+
+
+@jit
 def bits(key, stream, step, b):
     """64 random bits for ``(stream, step, b)`` under ``key`` (all integers >= 0)."""
-    z = mix(u64(key) ^ u64(step * 16 + stream))
-    return mix(z ^ u64(b))
+    return bits_at(prefix(key, stream, step), b)
 
 
 @jit
 def uniform(key, stream, step, b):
     """A uniform number in [0, 1) (53 bits)."""
-    return (bits(key, stream, step, b) >> 11) * (1.0 / TWO_53)
+    return uniform_at(prefix(key, stream, step), b)
+
+
+@jit
+def uniform_at(pre, b):
+    """:func:`uniform` after the :func:`prefix` ``pre``."""
+    return (bits_at(pre, b) >> 11) * (1.0 / TWO_53)
 
 
 def _ziggurat_tables(layers: int = 128):
@@ -135,13 +153,25 @@ def _ziggurat(z):
 @jit
 def normal(key, stream, step, b):
     """A standard normal number (ziggurat)."""
-    return _ziggurat(bits(key, stream, step, b))[0]
+    return normal_at(prefix(key, stream, step), b)
+
+
+@jit
+def normal_at(pre, b):
+    """:func:`normal` after the :func:`prefix` ``pre``."""
+    return _ziggurat(bits_at(pre, b))[0]
 
 
 @jit
 def normals(key, stream, step, b):
     """Two independent standard normal numbers (two ziggurat draws)."""
-    x, z = _ziggurat(bits(key, stream, step, b))
+    return normals_at(prefix(key, stream, step), b)
+
+
+@jit
+def normals_at(pre, b):
+    """:func:`normals` after the :func:`prefix` ``pre``."""
+    x, z = _ziggurat(bits_at(pre, b))
     return x, _ziggurat(mix(z ^ GOLDEN))[0]
 
 

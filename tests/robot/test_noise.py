@@ -97,7 +97,7 @@ def test_sensed_position_noise_has_the_configured_sigma():
 def test_dropout_and_range_noise_per_link():
     p, rho, n = 0.3, 0.05, 450  # 101025 pairs
     _, block = world(n, sensing=Sensing(dropout=p, range_noise=rho))
-    block[impaired.KS] = 17
+    impaired.set_update(block, 17)  # the update step and its noise words
     f = np.array([impaired.link(block, i, j) for i in range(n) for j in range(i + 1, n)])
     assert len(f) >= DRAWS
     lost = np.mean(f == 0.0)
