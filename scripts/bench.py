@@ -130,41 +130,60 @@ IMPERFECT = [  # every feature of the imperfect world on (docs/robustness.md)
 ]  # fmt: skip
 
 
+TINY = [  # the same features at negligible amplitudes: the machinery's cost alone
+    "sensing.position_noise=1e-9", "sensing.range_noise=1e-9", "sensing.dropout=1e-9",
+    "sensing.latency=0.05", "actuation.bias=1e-9", "actuation.factor=1e-9", "faults.rate=1e-9",
+]  # fmt: skip
+
+
 def bench_step_imperfect(quick: bool) -> None:
     """The compiled full run with a 6 m range, perfect against imperfect (same starts), in CPU
-    time of this process (one thread): on a shared machine it varies less than wall time."""
+    time of this process (one thread): on a shared machine it varies less than wall time. The
+    cases are taken in turn, best of 5 (3 with --quick), with the load average before and after;
+    the range is the min..max ratio over the trials."""
     from mjswarm.sim.engine import available
     from mjswarm.studies.run import make_simulation
 
     if not available():
         return
     print("perfect vs imperfect world (every feature on), elkilany2020, 6 m range, compiled,")
-    print("CPU µs per physics step")
-    print("(imperfect: sensors every step; GPS-like: the same with sensing.period = 0.2 s)")
-    print(f"{'N':>5} {'perfect [us]':>13} {'imperfect [us]':>15} {'ratio':>6} "
-          f"{'GPS-like [us]':>14} {'ratio':>6}")  # fmt: skip
+    print("CPU µs per physics step, best of the trials taken in turn (ratio range over them)")
+    print("(imperfect: sensors every step; machinery: the same features at amplitudes 1e-9;")
+    print(" GPS-like: imperfect with sensing.period = 0.2 s)")
+    print(f"load average before: {os.getloadavg()[0]:.1f}")
+    print(f"{'N':>5} {'perfect':>9} {'imperfect':>10} {'ratio':>6} {'range':>11} "
+          f"{'machinery':>10} {'ratio':>6} {'GPS-like':>9} {'ratio':>6}")  # fmt: skip
+    trials = 3 if quick else 5
     for n in (300, 1000):
         steps = {300: 2000, 1000: 1000}[n] // (4 if quick else 1)
         half = 2.5 * n**0.5  # [m] one robot per 25 m^2, as above
         base = [f"duration={steps * 0.001}", "field.sensing_range=6.0", f"robots.count={n}",
                 f"robots.region=[[{-half}, {-half}], [{half}, {half}]]", "robots.min_spacing=2.0",
                 "target.position=[0.0, 0.0]", "obstacles=[]"]  # fmt: skip
-        best = {}
-        cases = (("perfect", []), ("imperfect", IMPERFECT),
-                 ("gps", [*IMPERFECT, "sensing.period=0.2"]))  # fmt: skip
-        for name, extra in cases:
+        cases = {"perfect": [], "imperfect": IMPERFECT, "machinery": TINY,
+                 "gps": [*IMPERFECT, "sensing.period=0.2"]}  # fmt: skip
+        built = {}
+        for name, extra in cases.items():
             scenario = load_scenario("swarm100", base + extra)
             model = build_model(scenario)
             make_simulation(scenario, model=model, backend="numba")  # compile / load once
-            best[name] = np.inf
-            for _ in range(3):
+            built[name] = (scenario, model)
+        times = {name: [] for name in cases}
+        for _ in range(trials):
+            for name, (scenario, model) in built.items():
                 sim = make_simulation(scenario, model=model, backend="numba")
                 start = time.process_time()
                 sim.run()
-                best[name] = min(best[name], 1e6 * (time.process_time() - start) / steps)
-        ratio, gps = best["imperfect"] / best["perfect"], best["gps"] / best["perfect"]
-        print(f"{n:5d} {best['perfect']:13.2f} {best['imperfect']:15.2f} {ratio:6.2f} "
-              f"{best['gps']:14.2f} {gps:6.2f}")  # fmt: skip
+                times[name].append(1e6 * (time.process_time() - start) / steps)
+        best = {k: min(v) for k, v in times.items()}
+        each = [a / b for a, b in zip(times["imperfect"], times["perfect"], strict=True)]
+
+        r = {k: v / best["perfect"] for k, v in best.items()}
+        span = f"{min(each):.2f}..{max(each):.2f}"
+        print(f"{n:5d} {best['perfect']:9.1f} {best['imperfect']:10.1f} {r['imperfect']:6.2f} "
+              f"{span:>11} {best['machinery']:10.1f} {r['machinery']:6.2f} {best['gps']:9.1f} "
+              f"{r['gps']:6.2f}")  # fmt: skip
+    print(f"load average after: {os.getloadavg()[0]:.1f} (2 cores)")
 
 
 def bench_plugin(quick: bool) -> None:

@@ -93,7 +93,8 @@ def parts(name: str, seeds: int = SEEDS) -> list[Part]:
     swarm_axes = {"controller.kind": CONTROLLERS}
     out = []
     if full:  # the full factorial of the paper scenario
-        data = {**paper, "repeats": seeds, "axes": {**FULL_LEVELS, **paper_axes}}
+        levels = {k: list(v) for k, v in FULL_LEVELS.items()}
+        data = {**paper, "repeats": seeds, "axes": {**levels, **paper_axes}}
         out.append(Part("paper_noise", "noise", data))
     else:
         out += _noise_parts("paper", paper, FULL_LEVELS, paper_axes, seeds)
