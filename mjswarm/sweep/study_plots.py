@@ -58,16 +58,17 @@ def heatmap(s: dict[str, Any], base: str, path: Path) -> Path:
     span = max(10.0, float(np.max(finite)) if finite.size else 10.0)
     panels = (
         (achieved, "final formation achieved [% of seeds]", "RdYlGn", None, "{:.0f}"),
-        (ratio, f"{info(error).label}\nrelative to the noise-free cell", "magma_r",
-         LogNorm(vmin=0.5, vmax=span), "{:.2g}"),
+        (ratio, f"{info(error).label}\nrelative to the noise-free cell (colour: at least 1)",
+         "magma_r", LogNorm(vmin=1.0, vmax=span), "{:.2g}"),
     )  # fmt: skip
     for ax, (data, title, cmap, norm, fmt) in zip(axes, panels, strict=True):
         kw = {"norm": norm} if norm else {"vmin": 0, "vmax": 100}
-        im = ax.imshow(np.ma.masked_invalid(data), cmap=cmap, aspect="auto", **kw)
+        shown = np.maximum(data, 1.0) if norm else data  # an improvement is coloured as 1
+        im = ax.imshow(np.ma.masked_invalid(shown), cmap=cmap, aspect="auto", **kw)
         for i in range(data.shape[0]):
             for j in range(data.shape[1]):
                 if np.isfinite(data[i, j]):
-                    light = _is_dark(im, data[i, j])
+                    light = _is_dark(im, shown[i, j])
                     ax.text(j, i, fmt.format(data[i, j]), ha="center", va="center", fontsize=8,
                             color="white" if light else "black")  # fmt: skip
         ax.set_yticks(range(len(rows)), names, fontsize=8)
