@@ -358,7 +358,11 @@ def _parser_sweep(sub) -> None:
         description="Many runs of a scenario, in local worker processes or on a Dask cluster, "
         "with every result in one SQLite database per sweep (see mjswarm.sweep).",
     )
-    p.add_argument("file", help="sweep .toml file or bundled sweep name (paper_random)")
+    p.add_argument(
+        "file",
+        help="sweep .toml file, bundled sweep (paper_random) or study "
+        "(robustness, robustness_full: --db is then a folder)",
+    )
     p.add_argument("--dry-run", action="store_true", help="print the runs, run nothing")
     p.add_argument("--sample", type=int, default=5, metavar="N", help="runs shown by --dry-run")
     p.add_argument(
