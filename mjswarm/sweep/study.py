@@ -92,9 +92,12 @@ def parts(name: str, seeds: int = SEEDS) -> list[Part]:
              "set": {} if full else {"duration": SWARM_DURATION}}  # fmt: skip
     swarm_axes = {"controller.kind": CONTROLLERS}
     out = []
-    if full:  # the full factorial of the paper scenario
-        levels = {k: list(v) for k, v in FULL_LEVELS.items()}
-        data = {**paper, "repeats": seeds, "axes": {**levels, **paper_axes}}
+    if full:  # the full factorial of the paper scenario: the bundled sweep robustness_paper
+        import tomllib
+
+        from mjswarm.sweep.spec import bundled_sweep_text
+
+        data = {**tomllib.loads(bundled_sweep_text("robustness_paper")), "repeats": seeds}
         out.append(Part("paper_noise", "noise", data))
     else:
         out += _noise_parts("paper", paper, FULL_LEVELS, paper_axes, seeds)
