@@ -68,3 +68,14 @@ def test_run_metrics_over_a_made_up_run():
     assert m["order"]["mean"] == pytest.approx(1.0) and m["vicsek"]["final"] == pytest.approx(1.0)
     assert m["connectivity"]["final"] == 0.0
     assert m["connectivity"]["mean"] == pytest.approx(np.mean([1 / 3] + [0.0] * 10))
+
+
+def test_working_robots_formation():
+    """Two working robots 5 m apart and a failed one far away: one component; the failed one
+    neither counts nor splits the graph; no working robot: 0 components."""
+    pos = [[0.0, 0.0], [5.0, 0.0], [100.0, 0.0]]
+    out = rb.working(pos, [False, False, True], target=[3.0, 4.0], r=6.0)
+    assert out == {"robots": 2, "components": 1, "target_min": 5.0}
+    assert rb.working(pos, [False, False, False], [3.0, 4.0], 6.0)["components"] == 2
+    assert rb.working(pos, [True, True, True], [0.0, 0.0], 6.0) == {
+        "robots": 0, "components": 0, "target_min": None}  # fmt: skip
