@@ -75,7 +75,7 @@ def test_working_robots_formation():
     neither counts nor splits the graph; no working robot: 0 components."""
     pos = [[0.0, 0.0], [5.0, 0.0], [100.0, 0.0]]
     out = rb.working(pos, [False, False, True], target=[3.0, 4.0], r=6.0)
-    assert out == {"robots": 2, "components": 1, "target_min": 5.0}
+    assert out == {"robots": 2, "components": 1, "target_min": math.sqrt(20.0)}  # (5, 0)
     assert rb.working(pos, [False, False, False], [3.0, 4.0], 6.0)["components"] == 2
     assert rb.working(pos, [True, True, True], [0.0, 0.0], 6.0) == {
         "robots": 0, "components": 0, "target_min": None}  # fmt: skip
