@@ -200,6 +200,13 @@ class RunSummary:
             f"  collisions {self.collisions}, max |u| {self.max_force:.2f} N, "
             f"max speed {self.max_speed:.2f} m/s, wall {self.wall_time:.1f} s",
         ]
+        rob = self.robustness or {}
+        if "failed" in rob:  # faults (issue 25): what failed, and what is left of the formation
+            failed = ", ".join(f"{m} {k}" for m, k in rob["failed"].items() if k) or "none"
+            w = rob["working"]
+            lines.append(f"  failed robots: {failed}; working {w['robots']} in "
+                         f"{w['components']} component(s), nearest to the target "
+                         f"{_num(w['target_min'])} m")  # fmt: skip
         return "\n".join(lines)
 
 
