@@ -103,11 +103,11 @@ def parts(name: str, seeds: int = SEEDS) -> list[Part]:
         out += _noise_parts("paper", paper, FULL_LEVELS, paper_axes, seeds)
     out.append(_fault_part("paper_faults", paper, [1 / 3, 2 / 3], paper_axes, seeds))
     levels = FULL_LEVELS if full else QUICK_SWARM_LEVELS
-    out += _noise_parts("swarm100", swarm, levels, swarm_axes, seeds)
+    noise = _noise_parts("swarm100", swarm, levels, swarm_axes, seeds)
     fractions = [0.05, 0.1, 0.2, 0.3, 0.5] if full else [0.1, 0.3]
     axes = swarm_axes if full else {"controller.kind": ["pid"]}  # the lattice forms with PID
-    out.append(_fault_part("swarm100_faults", swarm, fractions, axes, seeds))
-    return out
+    faults = _fault_part("swarm100_faults", swarm, fractions, axes, seeds)
+    return [*out, noise[0], faults, *noise[1:]]  # the failures before the other noise factors
 
 
 STUDIES = {
