@@ -5,8 +5,8 @@
   was achieved [%]; bottom, the final error (the base's first distance metric) relative to the
   noise-free cell of the same row (log colour scale);
 - ``tolerance_BASE.png``: one panel per field and controller, the share of intact runs [%]
-  against the failed fraction of the robots [%], one line per failure mode, and the
-  tolerance threshold.
+  against the failed fraction of the robots [%], one line per failure mode (dodged sideways by
+  ``DODGE`` of the x range so that equal curves stay visible), and the tolerance threshold.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from mjswarm.sweep.plots import figure, save
 
 MODE_STYLE = {"stop": ("o", "-"), "vanish": ("s", "--"), "stuck_sensor": ("^", "-."),
               "wander": ("D", ":")}  # fmt: skip
+DODGE = 0.012  # of the x range: the modes' markers side by side, so equal curves stay visible
 
 
 def _rows(s: dict[str, Any]) -> list[tuple[str, str]]:
@@ -94,11 +95,14 @@ def tolerance_plot(s: dict[str, Any], base: str, path: Path) -> Path:
     fig = figure((4.2 * cols + 1.6, 3.0 * nrows + 0.6))
     axes = np.atleast_1d(fig.subplots(nrows, cols, squeeze=False)).ravel()
     for ax, (field, ctrl) in zip(axes, panels, strict=False):
-        for t in (t for t in s["tolerance"] if (t["field"], t["controller"]) == (field, ctrl)):
+        mine = [t for t in s["tolerance"] if (t["field"], t["controller"]) == (field, ctrl)]
+        span = 100 * max(f for t in mine for f, _ in t["points"]) or 1.0
+        for k, t in enumerate(mine):
             marker, style = MODE_STYLE.get(t["mode"], ("o", "-"))
             f, v = zip(*t["points"], strict=True)
-            ax.plot([100 * x for x in f], [100 * y for y in v], marker=marker, linestyle=style,
-                    label=t["mode"])  # fmt: skip
+            dodge = DODGE * span * (k - (len(mine) - 1) / 2)  # equal curves stay visible
+            ax.plot([100 * x + dodge for x in f], [100 * y for y in v], marker=marker,
+                    linestyle=style, label=t["mode"])  # fmt: skip
         ax.axhline(50, color="0.6", linewidth=0.8, linestyle="--")
         ax.set_ylim(-5, 105)
         ax.set_xlabel("robots failed [%]", fontsize=9)
@@ -111,6 +115,7 @@ def tolerance_plot(s: dict[str, Any], base: str, path: Path) -> Path:
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside right center", fontsize=8, title="failure mode",
                title_fontsize=8)  # fmt: skip
-    fig.suptitle(f"{base}: failure tolerance (intact: the working robots connected and at the "
-                 "target; dashed: the 50 % threshold)", fontsize=9)  # fmt: skip
+    title = (f"{base}: failure tolerance (intact: the working robots connected and at the "
+             "target; dashed: the 50 % threshold; modes dodged sideways)")  # fmt: skip
+    fig.suptitle(title, fontsize=9)
     return save(fig, path)
