@@ -115,7 +115,7 @@ def tolerance_plot(s: dict[str, Any], base: str, path: Path) -> Path:
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside right center", fontsize=8, title="failure mode",
                title_fontsize=8)  # fmt: skip
-    title = (f"{base}: failure tolerance (intact: the working robots connected and at the "
-             "target; dashed: the 50 % threshold; modes dodged sideways)")  # fmt: skip
+    title = (f"{base}: failure tolerance\n(intact: the working robots connected and at the "
+             "target;\ndashed: the 50 % threshold; modes dodged sideways)")  # fmt: skip
     fig.suptitle(title, fontsize=9)
     return save(fig, path)

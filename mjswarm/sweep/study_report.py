@@ -193,7 +193,8 @@ def _p(x: float | None) -> str:
 def markdown(name: str, summary: dict[str, Any], figures: list[Path]) -> str:
     """The report's Markdown: one table per base scenario and field, then the tolerances."""
     lines = [f"# Study {name}", "",
-             "PID / SMC over the same seeds; p: McNemar's exact test (rates) and Wilcoxon's "
+             "PID / SMC over the same seeds (a cell of one controller: its seeds); p: McNemar's "
+             "exact test (rates) and Wilcoxon's "
              "signed-rank test (values) of the paired seeds; `-`: no discordant or non-tied "
              "pair. achieved: the summary's formation verdict; intact: the working robots "
              "connected and one within d of the target.", ""]  # fmt: skip
@@ -207,7 +208,7 @@ def markdown(name: str, summary: dict[str, Any], figures: list[Path]) -> str:
                       "|" + "---|" * len(head)]  # fmt: skip
             for c in (c for c in s["cells"] if c["field"] == field):
                 pid, smc, pr = c["pid"], c["smc"], c["paired"]
-                row = [c["label"], str(pr["seeds"])]
+                row = [c["label"], str(pr["seeds"] or max(c["n"].values()))]  # or unpaired
                 for flag in ("success", "intact"):
                     row += [f"{_pct(pid[flag])} / {_pct(smc[flag])}", _p(pr[flag])]
                 for m in metrics:
