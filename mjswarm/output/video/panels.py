@@ -34,7 +34,7 @@ import numpy as np
 
 from mjswarm import palette
 from mjswarm.output import walls
-from mjswarm.output.video import gl, raster
+from mjswarm.output.video import failures, gl, raster
 from mjswarm.output.video.camera import Views, camera_views, project_top, sample_positions
 from mjswarm.output.video.legend import ScaleBar, error_key_patch, paste
 from mjswarm.output.video.scene import Decorations, Overlay, Scene, formation_polylines
@@ -87,7 +87,8 @@ def render_background(scenario, views: Views, width: int, height: int) -> np.nda
     from mjswarm.sim.model import build_model, floor_half_size
 
     # one robot is enough for a model (hidden below); the background of 1000 costs that of 1
-    bare = dataclasses.replace(scenario, robots=Robots(initial=scenario.robots.initial[:1]))
+    one = Robots(initial=scenario.robots.initial[:1])  # and no faults: listed ones name robots
+    bare = dataclasses.replace(scenario, robots=one, faults=type(scenario.faults)())
     model = build_model(bare)
     floor = model.geom("floor").id  # wider than any view of the whole swarm (the frame is 16:9)
     model.geom_size[floor, :2] = max(model.geom_size[floor, 0], 2 * floor_half_size(scenario))
@@ -161,6 +162,7 @@ class FixedPanel:
         self.style = RobotStyle.of(s) if style is None else style
         self.fill = self.style.identity
         path_width = max(2, round(height / 160)) if s.n_robots < SWARM_ROBOTS else 2
+        self.failed = failures.failed_at(s, self.times)  # issue 25: (F, N) failed robots
         self.path_offsets = raster.square_offsets(path_width)
         self.path_spacing = path_width / 2  # [px] between brush stamps
         self.edge_offsets = raster.square_offsets(max(1, round(height / 400)))
@@ -313,6 +315,8 @@ class FixedPanel:
         for marker_pts, rgb, offsets in self.markers:
             raster.stamp(out, marker_pts, rgb, offsets)
         raster.stamp_markers(out, pts, look.fill, self.radius, RIM_PX, look.rim)
+        if self.failed is not None:  # issue 25: failed robots grey in a red ring
+            failures.mark_failed(out, pts, self.failed[k], self.radius)
         if self._overlay is None:
             self._overlay = Overlay(self.height)
         line = status_line(float(self.times[k]), self.phase[k], self.speed)
