@@ -212,11 +212,11 @@ class CompiledDrive:
         time stays: an ``mj_forward`` (a reset's, under another world's callbacks) recorded it,
         and the step will not record it again (its time is not new)."""
         old = self.world.buffer
-        count, width = int(old[0]), samples.row_width(self.n)
+        count, width = int(old[0]), samples.row_width(self.n, self.world.heading)
         last = old[1 + (count - 1) * width : 1 + count * width].copy() if count else None
         if nstep + 1 > self.rows:
             self.rows = nstep + 1
-            self.world.buffer = samples.new_buffer(self.rows, self.n)
+            self.world.buffer = samples.new_buffer(self.rows, self.n, self.world.heading)
             d.userdata[samples.BUF_ADDR] = float(self.world.buffer.ctypes.data)
             d.userdata[samples.BUF_ROWS] = self.rows
         buffer = self.world.buffer
@@ -229,7 +229,7 @@ class CompiledDrive:
         """Count the physics steps with a contact and mark the robots in one."""
         if d.userdata[onboard.MAGIC] != onboard.MAGIC_VALUE:
             return  # MuJoCo reset a bad state: the step raises
-        buf, n, width = self.world.buffer, self.n, samples.row_width(self.n)
+        buf, n, width = self.world.buffer, self.n, samples.row_width(self.n, self.world.heading)
         rows = buf[1 : 1 + int(buf[0]) * width].reshape(-1, width)
         touching = np.flatnonzero(rows[:, 1 + 8 * n])  # the rows' ncon
         self.contacts += len(touching)

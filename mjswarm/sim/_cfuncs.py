@@ -20,7 +20,7 @@ QPOS, QVEL, CTRL, QFRC, USERDATA = (_O[k] for k in ("qpos", "qvel", "ctrl", "qfr
                                                     "userdata"))  # fmt: skip
 TIME, NCON, CONTACT = _O["time"], _O["ncon"], _O["contact"]
 STRIDE, GEOM1, GEOM2 = _O["contact_stride"], _O["contact_geom1"], _O["contact_geom2"]
-CONTACTS = samples.CONTACTS
+CONTACTS, HEADING = samples.CONTACTS, samples.HEADING
 BUF_ADDR, BUF_ROWS, EVERY, SAMPLE, SIZE = (samples.BUF_ADDR, samples.BUF_ROWS, samples.EVERY,
                                            samples.SAMPLE, samples.SIZE)  # fmt: skip
 STATUS_OVERFLOW = 2  # a sample did not fit the buffer (never, when the simulation sizes chunks)
@@ -66,7 +66,8 @@ def _record(ud, d, t, pos, vel, n):
     ud[SAMPLE] = k + 1
     if k % int(ud[EVERY]) != 0:
         return
-    width = 1 + 8 * n + 1 + 2 * CONTACTS
+    headings = int(ud[HEADING])  # N for a wheeled plant (its headings end the row), else 0
+    width = 1 + 8 * n + 1 + 2 * CONTACTS + headings
     rows = int(ud[BUF_ROWS])
     buf = carray(_f64(int(ud[BUF_ADDR])), 1 + rows * width)
     row = int(buf[0])
@@ -98,6 +99,12 @@ def _record(ud, d, t, pos, vel, n):
             buf[at + 2 + 2 * kept] = g2
         kept += 1
     buf[at] = kept
+    if headings:
+        qpos = carray(_f64(_address(d, QPOS)), wheels.NQ * n)
+        at += 1 + 2 * CONTACTS
+        for i in range(n):
+            q = wheels.NQ * i
+            buf[at + i] = wheels.heading_of(qpos[q + 3], qpos[q + 4], qpos[q + 5], qpos[q + 6])
     buf[0] = row + 1
 
 

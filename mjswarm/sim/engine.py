@@ -200,9 +200,11 @@ class World:
             )
         offsets.check_offsets(d)
         check_compiled(law)
-        self.buffer = samples.new_buffer(rows, n_robots)
         ud = d.userdata
         onboard.write(ud[:size], law, n_robots, dt)
+        self.heading = n_robots if ud[onboard.PLANT] > 0.0 else 0  # a wheeled plant's headings
+        self.buffer = samples.new_buffer(rows, n_robots, self.heading)
+        ud[samples.HEADING] = self.heading
         ud[samples.BUF_ADDR] = float(self.buffer.ctypes.data)
         ud[samples.BUF_ROWS], ud[samples.EVERY] = rows, record_every
         ud[samples.SAMPLE], ud[samples.SIZE] = 0, size

@@ -1,8 +1,9 @@
 """The samples a world records during a chunk of steps, row by row, and what the simulation makes
 of them after the chunk: trajectory samples, contact onsets, divergence.
 
-A row is ``t, pos (2N), vel (2N), v_ref (2N), u (2N), ncon, (geom1, geom2) x CONTACTS`` (floats);
-a buffer is ``[count, rows...]``. The compiled callbacks (:mod:`mjswarm.sim.engine`) and the
+A row is ``t, pos (2N), vel (2N), v_ref (2N), u (2N), ncon, (geom1, geom2) x CONTACTS`` (floats),
+then, for a wheeled plant, the N headings [rad] (header word :data:`HEADING`: their count, 0 for
+the point mass, whose rows stay as they were); a buffer is ``[count, rows...]``. The compiled callbacks (:mod:`mjswarm.sim.engine`) and the
 Python reference callbacks (:class:`mjswarm.sim.simulation.PythonWorld`) write the same rows.
 """
 
@@ -16,6 +17,7 @@ from mjswarm.robot import onboard
 # words of the simulation's part of a world's memory header (onboard.USER ..): the recording
 # buffer's address and rows, keep one sample in EVERY, the sample counter, the memory's size
 BUF_ADDR, BUF_ROWS, EVERY, SAMPLE, SIZE = (onboard.USER + k for k in range(5))
+HEADING = onboard.USER + 5  # heading words at the end of a row: N for a wheeled plant, else 0
 CONTACTS = 8  # contact pairs kept per recorded sample (onsets are logged from them)
 FLOOR = 0  # the floor's geom id (the arena's first geom): its contacts are not collisions
 DIVERGENCE_LIMIT = 1e6  # [m], [m/s]: a robot farther or faster than this has diverged
@@ -27,9 +29,9 @@ BAD_STATE = (  # MuJoCo warnings after which it silently resets the state or zer
 )
 
 
-def row_width(n_robots: int) -> int:
-    """Floats per recorded sample."""
-    return 1 + 8 * n_robots + 1 + 2 * CONTACTS
+def row_width(n_robots: int, heading: int = 0) -> int:
+    """Floats per recorded sample (``heading``: the heading words, N or 0)."""
+    return 1 + 8 * n_robots + 1 + 2 * CONTACTS + heading
 
 
 def kept_samples(n_steps: int, record_every: int) -> int:
@@ -84,16 +86,17 @@ def _proc_fields(path: str, names: tuple[str, ...]) -> dict[str, int]:
     return out
 
 
-def new_buffer(rows: int, n_robots: int) -> np.ndarray:
+def new_buffer(rows: int, n_robots: int, heading: int = 0) -> np.ndarray:
     """An empty buffer for ``rows`` samples."""
-    return np.zeros(1 + rows * row_width(n_robots))
+    return np.zeros(1 + rows * row_width(n_robots, heading))
 
 
-def write_row(buf: np.ndarray, n: int, t, pos, vel, v_ref, u, ncon: int, geoms) -> bool:
+def write_row(buf: np.ndarray, n: int, t, pos, vel, v_ref, u, ncon: int, geoms,
+              heading=None) -> bool:  # fmt: skip
     """Append one sample to ``buf`` (the Python callbacks' twin of the compiled recorder);
-    ``geoms`` is a sequence of (geom1, geom2), without the floor's. False when the buffer is
-    full."""
-    width = row_width(n)
+    ``geoms`` is a sequence of (geom1, geom2), without the floor's; ``heading`` (N,) [rad] for a
+    buffer with heading words. False when the buffer is full."""
+    width = row_width(n, 0 if heading is None else n)
     row = int(buf[0])
     if 1 + (row + 1) * width > buf.size:
         return False
@@ -106,6 +109,8 @@ def write_row(buf: np.ndarray, n: int, t, pos, vel, v_ref, u, ncon: int, geoms) 
     r[1 + 8 * n] = ncon
     for c, (g1, g2) in enumerate(geoms[:CONTACTS]):
         r[2 + 8 * n + 2 * c], r[3 + 8 * n + 2 * c] = g1, g2
+    if heading is not None:
+        r[row_width(n) :] = heading
     buf[0] = row + 1
     return True
 
@@ -116,16 +121,19 @@ def collisions(d: mujoco.MjData) -> list[tuple[int, int]]:
     return [(a, b) for a, b in zip(g1, g2, strict=True) if a != FLOOR and b != FLOOR]
 
 
-def read_rows(buf: np.ndarray, n: int) -> dict[str, np.ndarray]:
+def read_rows(buf: np.ndarray, n: int, heading: int = 0) -> dict[str, np.ndarray]:
     """The rows recorded in ``buf`` as arrays: ``t`` (R,), ``pos, vel, v_ref, u`` (R, N, 2),
-    ``ncon`` (R,) and ``geoms`` (R, CONTACTS, 2) (ints)."""
-    count = int(buf[0])
-    rows = buf[1 : 1 + count * row_width(n)].reshape(count, row_width(n))
+    ``ncon`` (R,), ``geoms`` (R, CONTACTS, 2) (ints) and, with heading words, ``heading`` (R, N)
+    [rad]."""
+    count, width = int(buf[0]), row_width(n, heading)
+    rows = buf[1 : 1 + count * width].reshape(count, width)
     out = {"t": rows[:, 0]}
     for k, name in enumerate(("pos", "vel", "v_ref", "u")):
         out[name] = rows[:, 1 + 2 * n * k : 1 + 2 * n * (k + 1)].reshape(count, n, 2)
     out["ncon"] = rows[:, 1 + 8 * n].astype(int)
-    out["geoms"] = rows[:, 2 + 8 * n :].reshape(count, CONTACTS, 2).astype(int)
+    out["geoms"] = rows[:, 2 + 8 * n : row_width(n)].reshape(count, CONTACTS, 2).astype(int)
+    if heading:
+        out["heading"] = rows[:, row_width(n) :]
     return out
 
 

@@ -138,6 +138,7 @@ class PythonWorld:
     def __init__(self, law, d: mujoco.MjData, n_robots: int, dt: float, *, rows: int,
                  record_every: int = 1):  # fmt: skip
         self.law, self.n, self.dt, self.every = law, n_robots, dt, record_every
+        self.heading = 0  # the point mass records no headings
         self.buffer = samples.new_buffer(rows, n_robots)
         self.state = self.pending = law.initial_state(n_robots)
         self.state_time = -math.inf
@@ -273,6 +274,8 @@ class Simulation:
             steps = np.append(steps, self.n_steps)
         t = steps * self.dt  # k dt, as the samples are meant (MuJoCo's own time adds dt up)
         traj = Trajectory(t, *(np.empty((total, n, 2)) for _ in range(4)))
+        if self.world.heading:  # a wheeled plant: the chassis headings [rad]
+            traj.heading = np.empty((total, n))
         self._filled, self._flushed, self._touching = 0, 0, set()
         self._warnings = self.data.warning.number[list(samples.BAD_STATE)].copy()
         try:
@@ -309,12 +312,14 @@ class Simulation:
     def _consume(self, traj: Trajectory, *, after_step: bool) -> None:
         """Move the chunk's rows into ``traj``; log contacts; stop on divergence."""
         buf, lo = self.world.buffer, self._filled
-        rows = samples.read_rows(buf, self.n_robots)
+        rows = samples.read_rows(buf, self.n_robots, self.world.heading)
         bad = samples.first_diverged(rows)
         keep = len(rows["t"]) if bad is None else bad
         hi = min(lo + keep, len(traj))
         for name in ("pos", "vel", "v_ref", "u"):
             getattr(traj, name)[lo:hi] = rows[name][: hi - lo]
+        if traj.heading is not None:
+            traj.heading[lo:hi] = rows["heading"][: hi - lo]
         buf[0] = 0
         self._filled = hi
         if hi > lo:

@@ -20,7 +20,7 @@ class SimulationError(RuntimeError):
 
 @dataclass
 class Trajectory:
-    """Samples of one run; time is axis 0. Units: s, m, m/s, N."""
+    """Samples of one run; time is axis 0. Units: s, m, m/s, N, rad."""
 
     t: np.ndarray  # (T,)
     pos: np.ndarray  # (T, N, 2)
@@ -28,19 +28,21 @@ class Trajectory:
     v_ref: np.ndarray  # (T, N, 2) reference velocity
     u: np.ndarray  # (T, N, 2) applied drive force (after saturation and speed limit)
     collisions: list[tuple[float, str, str]] = field(default_factory=list)  # onset time, geoms
+    heading: np.ndarray | None = None  # (T, N) [rad] a wheeled plant's chassis yaw, else None
 
     def __len__(self) -> int:
         return len(self.t)
 
     def head(self, n: int) -> Trajectory:
         """The first ``n`` samples (used for partial results of a failed run)."""
-        return Trajectory(
-            self.t[:n], self.pos[:n], self.vel[:n], self.v_ref[:n], self.u[:n], self.collisions
-        )
+        heading = None if self.heading is None else self.heading[:n]
+        return Trajectory(self.t[:n], self.pos[:n], self.vel[:n], self.v_ref[:n], self.u[:n],
+                          self.collisions, heading)  # fmt: skip
 
     def save(self, path, progress=None, **extra: float) -> None:
         """Write the arrays (and any ``extra`` scalars) to an ``.npz`` (a path or a
-        binary file open for writing), as :func:`numpy.savez` does, in chunks of ``SAVE_CHUNK``
+        binary file open for writing), as :func:`numpy.savez` does (``heading`` only when
+        present: a point mass's file is as before), in chunks of ``SAVE_CHUNK``
         bytes, telling ``progress(fraction)`` (if given) after each. Stored, not deflated:
         recorded floats deflate by only ~7 %, at ~14 s per 100 MB here."""
         import zipfile
@@ -49,6 +51,7 @@ class Trajectory:
             t=self.t, pos=self.pos, vel=self.vel, v_ref=self.v_ref, u=self.u,
             collision_times=np.array([c[0] for c in self.collisions], dtype=float),
             collision_geoms=np.array([c[1:] for c in self.collisions], dtype=str).reshape(-1, 2),
+            **({} if self.heading is None else {"heading": self.heading}),
             **{k: np.asarray(v) for k, v in extra.items()},
         )  # fmt: skip
         total = max(1, sum(a.nbytes for a in arrays.values()))
@@ -79,7 +82,9 @@ class Trajectory:
                 (float(t), str(g1), str(g2))
                 for t, (g1, g2) in zip(z["collision_times"], z["collision_geoms"], strict=True)
             ]
+            if "heading" in z.files:
+                traj.heading = z["heading"]
             names = set(z.files) - {"t", "pos", "vel", "v_ref", "u", "collision_times",
-                                    "collision_geoms"}  # fmt: skip
+                                    "collision_geoms", "heading"}  # fmt: skip
             extra = {name: float(z[name]) for name in names}
         return traj, extra

@@ -4,7 +4,8 @@ compiled :mod:`mjswarm.robot.wheels`, written with the vectorised functions of
 
 It records what the compiled engine records: the chassis centres [m] and velocities [m/s], the
 field's reference at the points ahead [m/s] and the drive's force there [N] (the wheel torques
-[N m] under a held wheel speed or ``(v, w)`` source, with a zero reference).
+[N m] under a held wheel speed or ``(v, w)`` source, with a zero reference) and the headings
+[rad].
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ class WheeledWorld:
                  record_every: int = 1):  # fmt: skip
         self.law, self.n, self.dt, self.every = law, n_robots, dt, record_every
         self.p = law.plant.wheel_words()
-        self.buffer = samples.new_buffer(rows, n_robots)
+        self.heading = n_robots  # the rows end with the headings [rad]
+        self.buffer = samples.new_buffer(rows, n_robots, n_robots)
         self.state = self.pending = law.initial_state(n_robots)
         self.state_time = -math.inf
         self.sample = 0
@@ -79,7 +81,7 @@ class WheeledWorld:
             if self.sample % self.every == 0:
                 geoms = samples.collisions(d)
                 samples.write_row(self.buffer, n, d.time, s["centre"], s["vel"], self.v_ref,
-                                  self.u, len(geoms), geoms)  # fmt: skip
+                                  self.u, len(geoms), geoms, s["heading"])  # fmt: skip
             self.sample += 1
 
     def passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:

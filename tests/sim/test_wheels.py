@@ -12,7 +12,7 @@ from mjswarm.robot import onboard, wheels
 from mjswarm.robot.plants import diff_drive as dd
 from mjswarm.scenarios import load_scenario
 from mjswarm.sim.model import build_model, initial_data
-from mjswarm.sim.simulation import ComposedLaw, Simulation, zero_reference
+from mjswarm.sim.simulation import ComposedLaw, Simulation, Trajectory, zero_reference
 from mjswarm.studies.run import run_scenario
 
 PLANTS = ["diff_drive", "epuck"]
@@ -77,12 +77,19 @@ def test_equal_wheel_speeds_roll_it_straight_at_r_omega(kind):
 def test_opposite_wheel_speeds_turn_it_in_place_at_2_r_omega_over_b(kind):
     s = one_robot(kind, 4.0)
     w = s.plant.max_wheel_speed  # saturated
-    st, _ = held_run(s, [[-w, w, 0.0, 0.0]])
+    st, traj = held_run(s, [[-w, w, 0.0, 0.0]])
     p = s.plant
     rate = 2 * p.wheel_radius * st["wheels"][0, 1] / p.axle
     assert st["omega"][0] == pytest.approx(rate, rel=0.02)
     assert st["omega"][0] == pytest.approx(2 * p.wheel_radius * w / p.axle, rel=0.02)
     assert np.hypot(*st["vel"][0]) < 1e-3  # in place [m/s]
+    # the recorded heading: the state's at the end, turning at the measured rate in the last 1 s
+    heading = np.unwrap(traj.heading[:, 0])
+    assert traj.heading.shape == (len(traj), 1)
+    assert traj.heading[-1, 0] == pytest.approx(st["heading"][0], abs=1e-12)
+    last = traj.t >= traj.t[-1] - 1.0
+    slope = np.polyfit(traj.t[last], heading[last], 1)[0]
+    assert slope == pytest.approx(st["omega"][0], rel=0.01)
 
 
 @pytest.mark.parametrize("kind", PLANTS)
@@ -110,6 +117,8 @@ def test_compiled_held_sources_equal_the_numpy_reference(source):
     for key in a:
         np.testing.assert_allclose(a[key], b[key], rtol=0, atol=1e-9)
     np.testing.assert_allclose(ta.u, tb.u, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ta.heading, tb.heading, rtol=0, atol=1e-9)
+    assert ta.heading[0, 0] == 0.0 and abs(ta.heading[-1, 0]) > 0.5  # from +x, it turned
 
 
 @pytest.mark.parametrize(("field", "controller"), [("elkilany2020", "pid"),
@@ -119,7 +128,27 @@ def test_the_compiled_wheeled_law_equals_the_numpy_reference(field, controller):
                                 f"controller.kind={controller}", "duration=3.0"])  # fmt: skip
     a = run_scenario(s, backend="numba").trajectory
     b = run_scenario(s, backend="numpy").trajectory
-    for name in ("pos", "vel", "v_ref", "u"):
+    for name in ("pos", "vel", "v_ref", "u", "heading"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-9)
     assert np.abs(a.pos[-1] - a.pos[0]).max() > 1.0  # they drove
     assert np.hypot(a.vel[..., 0], a.vel[..., 1]).max() <= s.plant.top_speed
+
+
+def test_the_heading_is_saved_and_read_back_and_a_point_mass_has_none(tmp_path):
+    s = load_scenario("paper", ["plant.kind=diff_drive", "duration=0.5"])
+    traj = run_scenario(s, backend="numba").trajectory
+    traj.save(tmp_path / "w.npz")
+    back, _ = Trajectory.load(str(tmp_path / "w.npz"))
+    np.testing.assert_array_equal(back.heading, traj.heading)
+    assert traj.head(3).heading.shape == (3, 3)
+    moving = np.hypot(traj.vel[-1, :, 0], traj.vel[-1, :, 1]) > 0.1  # heading = the velocity's
+    assert moving.any()
+    along = np.arctan2(traj.vel[-1, moving, 1], traj.vel[-1, moving, 0])
+    np.testing.assert_allclose(np.angle(np.exp(1j * (traj.heading[-1, moving] - along))), 0,
+                               atol=0.05)  # fmt: skip
+    p = load_scenario("paper", ["duration=0.01"])
+    point = run_scenario(p, backend="numba").trajectory
+    assert point.heading is None
+    point.save(tmp_path / "p.npz")
+    with np.load(tmp_path / "p.npz") as z:
+        assert "heading" not in z.files
