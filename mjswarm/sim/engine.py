@@ -154,7 +154,7 @@ def _callbacks():
 
 def _notice() -> None:
     print("mjswarm: compiling the C callbacks (first run on this machine, after an update or "
-          "with new kinds, about 15 s; cached afterwards)", file=sys.stderr,
+          "with new kinds, about 20 s; cached afterwards)", file=sys.stderr,
           flush=True)  # fmt: skip
 
 
