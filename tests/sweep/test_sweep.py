@@ -205,7 +205,10 @@ BAD_FILES = [
     ("seed = -1\n", "seed must be an integer >= 0, got -1"),
     ("repeats = 0\n", "repeats must be an integer >= 1, got 0"),
     ('[axes]\n"controller.kindd" = ["pid"]\n', "unknown scenario key 'controller.kindd' in 'cont"),
-    ('[axes]\n"colour" = ["red"]\n', "unknown scenario key 'colour'; allowed: actuation, boxes, contr"),
+    (
+        '[axes]\n"colour" = ["red"]\n',
+        "unknown scenario key 'colour'; allowed: actuation, boxes, contr",
+    ),
     ('[axes]\n"robots.initial.x" = [1]\n', "'robots.initial' in 'robots.initial.x' is not a sec"),
     ('[axes]\n"controller.kind" = []\n', "axes.'controller.kind' must list at least one value"),
     ('[axes]\n"controller.kind" = ["pid", "pid"]\n', "lists a value twice"),
