@@ -172,7 +172,8 @@ class Batch:
         from mjswarm.sim.callbacks import installed_callbacks
 
         items = list(items)
-        with installed_callbacks(*engine.pointers(), shared=True):
+        variant = engine.variant_of(self.envs[0].physics.data.userdata)  # one scenario: one
+        with installed_callbacks(*engine.pointers(variant), shared=True):
             for e in self.envs:
                 e.physics.callbacks_held = True
             try:

@@ -182,8 +182,7 @@ class CompiledDrive:
         self.held = np.zeros((n_robots, 4))
         self.touched = np.zeros(n_robots, dtype=bool)
         self.rows, self.world = 1, None
-        engine.callbacks()  # compiled now (or loaded from the disk cache), not on the first step
-        self.reset()
+        self.reset()  # the world's callbacks are compiled now (or loaded), not on the first step
 
     def reset(self) -> None:
         """A new episode: the law written afresh, the controller's initial state, no command."""
@@ -205,7 +204,7 @@ class CompiledDrive:
         self.touched[:] = False
 
     def callbacks(self):
-        return engine.pointers()
+        return self.world.callbacks()
 
     def before_step(self, d: mujoco.MjData, nstep: int) -> None:
         """Room for a row per physics step. The rows of earlier times go; a row of the current

@@ -132,10 +132,10 @@ def compiled(function):
         return function
     import numba
 
-    engine.callbacks()  # their cache folder exists and the old ones are pruned
+    directory = engine.bound_cache_dir()  # the C callbacks' folder, the old ones pruned
     with _lock:
         previous = numba.config.CACHE_DIR
-        numba.config.CACHE_DIR = str(engine.cache_dir())
+        numba.config.CACHE_DIR = str(directory)
         try:
             return numba.njit(nogil=True, cache=True, error_model="numpy")(function)
         finally:

@@ -20,15 +20,13 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from mjswarm.robot import dispatch, impaired, walls
 from mjswarm.robot.fields.common import NO_SHAPES
 from mjswarm.robot.jit import jit
 
 D_MIN = 1e-9  # [m] coincident points contribute nothing (as mjswarm.robot.fields.common)
 OFF_GRID, BUCKETS, O_BUCKETS, CELL = range(32, 36)  # the grids' header words (onboard's header)
-NO_BLOCK = np.zeros(0)  # the imperfect block of a perfect world (default of field_grid())
+NO_BLOCK = None  # the imperfect block of a perfect world (default of field_grid(): onboard)
 CELL_MARGIN = 1e-6  # cell side = R (1 + margin): pairs at exactly R stay in adjacent cells
 CELL_LIMIT = 2.0**30  # cell coordinates are clamped to +-this (no int64 overflow when hashed)
 OBSTACLE_GRID_MIN = 32  # obstacles sensed through a static grid from this many on
@@ -112,7 +110,7 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
     :func:`field`; only the order of the sums differs. An imperfect world's block ``imp``
     scales the sensed distances and drops lost links, as in :func:`field`; walls and boxes
     ``shapes`` (K, 6) are sensed at their nearest points within range, as there."""
-    n, noisy = pos.shape[0], imp.size > 0
+    n = pos.shape[0]
     inv_side = 1.0 / ud[CELL]
     at, n_buckets = int(ud[OFF_GRID]), int(ud[BUCKETS])
     head = ud[at : at + n_buckets]
@@ -126,14 +124,14 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
     o_cells = ud[o_at + o_buckets + n_obstacles : o_at + o_buckets + 3 * n_obstacles]
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
-        f = impaired.point(imp, 0, i, 0) if noisy else 1.0
+        f = impaired.point(imp, 0, i, 0) if imp is not None else 1.0
         v0, v1, w0, w1 = _point_terms(0, code, f * (px - tx), f * (py - ty), vx, vy, p)
         if o_buckets == 0:
             for k in range(n_obstacles):
                 rx, ry = px - obstacles[k, 0], py - obstacles[k, 1]
                 if math.sqrt(rx * rx + ry * ry) > sensing:
                     continue
-                f = impaired.point(imp, 1, i, k) if noisy else 1.0
+                f = impaired.point(imp, 1, i, k) if imp is not None else 1.0
                 a0, a1, b0, b1 = _point_terms(1, code, f * rx, f * ry, vx, vy, p)
                 v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
         else:
@@ -145,7 +143,7 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
                         if o_cells[2 * k] == ax and o_cells[2 * k + 1] == ay:
                             rx, ry = px - obstacles[k, 0], py - obstacles[k, 1]
                             if math.sqrt(rx * rx + ry * ry) <= sensing:
-                                f = impaired.point(imp, 1, i, k) if noisy else 1.0
+                                f = impaired.point(imp, 1, i, k) if imp is not None else 1.0
                                 a0, a1, b0, b1 = _point_terms(1, code, f * rx, f * ry, vx, vy,
                                                               p)  # fmt: skip
                                 v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
@@ -160,7 +158,7 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
 def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
     """Add every sensed pair's terms to ``out`` (N, 4) through the robots' grid that
     :func:`field_grid` has just built (its pair walk)."""
-    n, noisy = pos.shape[0], imp.size > 0
+    n = pos.shape[0]
     at, n_buckets = int(ud[OFF_GRID]), int(ud[BUCKETS])
     head = ud[at : at + n_buckets]
     next_ = ud[at + n_buckets : at + n_buckets + n]
@@ -177,7 +175,7 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
                         rx, ry = px - pos[j, 0], py - pos[j, 1]
                         d = math.sqrt(rx * rx + ry * ry)
                         f = 1.0
-                        if noisy and d > D_MIN and d <= sensing:
+                        if imp is not None and d > D_MIN and d <= sensing:
                             f = impaired.link(imp, i, j)  # 0: a lost link
                         if d > D_MIN and d <= sensing and f > 0.0:
                             qx, qy = vx - vel[j, 0], vy - vel[j, 1]

@@ -78,7 +78,9 @@ HEADER = 41
 # taken as they are: no clip) and tracked by the controller; SOURCE_FORCE: the held rows' first
 # two columns are the force [N], through drive() without the controller (v_ref recorded as 0).
 SOURCE_FIELD, SOURCE_VELOCITY, SOURCE_FORCE = 0, 1, 2
-NO_BLOCK = np.zeros(0)  # the imperfect block of a perfect world (default of field())
+NO_BLOCK = None  # the imperfect block of a perfect world (default of field()): compiled, the
+# loops' ``if imp is not None`` branches are pruned before typing, so a perfect world's code
+# holds none of the imperfect world's
 
 
 def layout(
@@ -212,7 +214,7 @@ def field(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, imp=N
     and added to both robots, so every robot still sums its neighbours in index order. An
     imperfect world's block ``imp`` scales every sensed distance and drops lost links. Walls
     and boxes ``shapes`` (K, 6) are sensed at their nearest points (:mod:`mjswarm.robot.walls`)."""
-    n, noisy = pos.shape[0], imp.size > 0
+    n = pos.shape[0]
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
         v0 = v1 = w0 = w1 = 0.0
@@ -224,7 +226,7 @@ def field(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, imp=N
             d = math.sqrt(rx * rx + ry * ry)
             if d <= D_MIN or (j > 0 and d > sensing):
                 continue
-            if noisy:
+            if imp is not None:
                 f = impaired.point(imp, min(j, 1), i, max(j - 1, 0))
                 rx, ry, d = f * rx, f * ry, f * d
             g, dg, active = dispatch.point_gain(0 if j == 0 else 1, code, d, p)
@@ -243,7 +245,7 @@ def field(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, imp=N
 @jit  # one copy per kind: dispatch.specialise
 def pairs_all(code, pos, vel, sensing, p, out, imp):
     """Add every sensed pair's terms to ``out`` (N, 4) (:func:`field`'s pair loop)."""
-    n, noisy = pos.shape[0], imp.size > 0
+    n = pos.shape[0]
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
         v0, v1, w0, w1 = out[i, 0], out[i, 1], out[i, 2], out[i, 3]
@@ -252,7 +254,7 @@ def pairs_all(code, pos, vel, sensing, p, out, imp):
             d = math.sqrt(rx * rx + ry * ry)
             if d <= D_MIN or d > sensing:
                 continue
-            if noisy:
+            if imp is not None:
                 f = impaired.link(imp, i, j)
                 if f == 0.0:
                     continue
@@ -316,18 +318,35 @@ def drive(ux, uy, vx, vy, friction, mass, dt, max_force, max_speed, speed_limit)
 
 
 @jit
-def step(ud, t, pos, vel, ctrl):
+def step(ud, t, pos, vel, ctrl, imperfect=None):
     """One control call at time ``t`` [s]: commit the state if ``t`` is new, then compute every
-    robot's force into ``ctrl`` (2N,) and the world's memory. Returns whether ``t`` was new."""
+    robot's force into ``ctrl`` (2N,) and the world's memory. Returns whether ``t`` was new.
+
+    ``imperfect`` is ``None`` for a perfect world (header word ``IMPERFECT`` 0) and ``True``
+    for an imperfect one: the compiled callbacks pass a constant, so that each of their variants
+    (:mod:`mjswarm.sim.engine`) compiles one of the two paths only."""
     n, s_rows = int(ud[N]), int(ud[S_ROWS])
     size, at_state, at_pending = 2 * s_rows * n, int(ud[OFF_STATE]), int(ud[OFF_PENDING])
-    state = ud[at_state : at_state + size].reshape((s_rows, n, 2))
-    pending = ud[at_pending : at_pending + size].reshape((s_rows, n, 2))
     new = t != ud[STATE_TIME]
     if new:  # a loop: numba's slice assignment compiles its error message (4 s of compile)
         for k in range(size):
             ud[at_state + k] = ud[at_pending + k]
         ud[STATE_TIME] = t
+    if imperfect is None:
+        _forces(ud, t, pos, vel, ctrl, new, None)
+    else:
+        _forces(ud, t, pos, vel, ctrl, new, ud[int(ud[IMPERFECT]) :])
+    return new
+
+
+@jit
+def _forces(ud, t, pos, vel, ctrl, new, imp):
+    """:func:`step`'s references and forces, with the imperfect world's block ``imp`` (or
+    ``None``: a perfect world, which senses the true state)."""
+    n, s_rows = int(ud[N]), int(ud[S_ROWS])
+    size, at_state, at_pending = 2 * s_rows * n, int(ud[OFF_STATE]), int(ud[OFF_PENDING])
+    state = ud[at_state : at_state + size].reshape((s_rows, n, 2))
+    pending = ud[at_pending : at_pending + size].reshape((s_rows, n, 2))
     m = int(ud[M])
     obstacles = ud[int(ud[OFF_OBST]) : int(ud[OFF_OBST]) + 2 * m].reshape((m, 2))
     k_at, n_shapes = int(ud[OFF_OBST]) + 2 * m, int(ud[K_SHAPES])
@@ -342,9 +361,8 @@ def step(ud, t, pos, vel, ctrl):
     refs = ud[int(ud[OFF_SCRATCH]) : int(ud[OFF_SCRATCH]) + 4 * n].reshape((n, 4))
     sensing, tx, ty = ud[SENSING], ud[TARGET_X], ud[TARGET_Y]
     source = int(ud[SOURCE])
-    imp, spos, svel, held = ud[:0], pos, vel, False  # a perfect world senses the true state
-    if ud[IMPERFECT] > 0.0:
-        imp = ud[int(ud[IMPERFECT]) :]
+    spos, svel, held = pos, vel, False  # a perfect world senses the true state
+    if imp is not None:
         spos, svel = impaired.sense(imp, t, pos, vel, new)
         held = impaired.held(imp)  # between sensor updates refs keep the last update's field
     if source != SOURCE_FIELD:  # held rows instead of the field
@@ -366,7 +384,7 @@ def step(ud, t, pos, vel, ctrl):
         else:
             ux, uy = dispatch.controller_force(c_code, vx, vy, rx, ry, dx, dy, state, pending,
                                                i, dt, cp)  # fmt: skip
-        if imp.size > 0:  # the drive's bias and factor, and failed motors
+        if imp is not None:  # the drive's bias and factor, and failed motors
             ux, uy = impaired.actuate(imp, i, t, ux, uy)
         ux, uy = drive(ux, uy, vx, vy, friction, mass, dt, max_force, max_speed, limit)
         bad = bad or not (math.isfinite(ux) and math.isfinite(uy) and math.isfinite(rx)
@@ -376,7 +394,6 @@ def step(ud, t, pos, vel, ctrl):
         v_last[2 * i], v_last[2 * i + 1] = rx, ry
     if bad:
         ud[STATUS] = float(int(ud[STATUS]) | STATUS_NONFINITE)
-    return new
 
 
 dispatch.specialise("pairs_all", pairs_all)

@@ -1,6 +1,8 @@
-"""The C callbacks themselves, compiled when this module is first imported (by
+"""The C callbacks themselves, in variants (:data:`BUILDERS`: the point mass or the wheels, in
+a perfect or an imperfect world), each compiled when first built (by
 :func:`mjswarm.sim.engine.callbacks`, which binds the registry's dispatch and points numba's
-cache at the right folder first).
+cache at the right folder first): a variant holds only its own world's code, so that the
+first run of the paper's scenario compiles the point mass in a perfect world alone.
 
 The byte offsets of ``mjData``'s fields are module constants, baked into the compiled code (their
 values are part of the cache folder's digest).
@@ -8,11 +10,14 @@ values are part of the cache folder's digest).
 
 from __future__ import annotations
 
+import functools
+
 import numba
 from numba import carray, types
 from numba.core.extending import intrinsic
 
 from mjswarm.robot import onboard, wheels
+from mjswarm.robot.jit import jit
 from mjswarm.sim import offsets, samples
 
 _O = offsets.offsets()
@@ -24,6 +29,7 @@ CONTACTS, HEADING = samples.CONTACTS, samples.HEADING
 BUF_ADDR, BUF_ROWS, EVERY, SAMPLE, SIZE = (samples.BUF_ADDR, samples.BUF_ROWS, samples.EVERY,
                                            samples.SAMPLE, samples.SIZE)  # fmt: skip
 STATUS_OVERFLOW = 2  # a sample did not fit the buffer (never, when the simulation sizes chunks)
+STATUS_VARIANT = 4  # the callbacks in place are another variant's (never, under World.callbacks)
 
 
 def _pointer(to):
@@ -108,33 +114,37 @@ def _record(ud, d, t, pos, vel, n):
     buf[0] = row + 1
 
 
-@numba.cfunc(types.void(types.intp, types.intp), cache=True, error_model="numpy")
-def control(m, d):
+@jit
+def _control(d, imperfect, wheeled):
+    """One control call on the world ``d``. ``imperfect`` and ``wheeled`` are ``None`` or
+    ``True``, constants of the variant (numba prunes the other branches before typing); a
+    world of another variant is left alone, with bit :data:`STATUS_VARIANT` of its status."""
     ud = _userdata(d)
     if ud.size == 0:
+        return
+    if (ud[onboard.IMPERFECT] > 0.0) != (imperfect is not None) or (
+            ud[onboard.PLANT] > 0.0) != (wheeled is not None):  # fmt: skip
+        ud[onboard.STATUS] = float(int(ud[onboard.STATUS]) | STATUS_VARIANT)
         return
     n = int(ud[onboard.N])
     ctrl = carray(_f64(_address(d, CTRL)), 2 * n)
     t = carray(_f64(d + TIME), 1)[0]
-    wheeled = ud[onboard.PLANT] > 0.0  # a wheeled plant: mjswarm.robot.wheels, around the loop
-    if not wheeled:
+    if wheeled is None:
         pos = carray(_f64(_address(d, QPOS)), (n, 2))
         vel = carray(_f64(_address(d, QVEL)), (n, 2))
-        out, held = ctrl, 0
-    else:  # the loop runs on the points ahead, the block's arrays made as the point mass's
-        base = _address(d, USERDATA)  # (carray: onboard.step has one call site, one compile)
+        new = onboard.step(ud, t, pos, vel, ctrl, imperfect)
+    else:  # the loop runs on the points ahead (mjswarm.robot.wheels), or the held wheel loop
+        base = _address(d, USERDATA)
         qpos = carray(_f64(_address(d, QPOS)), wheels.NQ * n)
         qvel = carray(_f64(_address(d, QVEL)), wheels.NV * n)
         held = wheels.sense(ud, qpos, qvel)
-        pos = carray(_f64(base + 8 * wheels.array_at(ud, n, 2)), (n, 2))
-        vel = carray(_f64(base + 8 * wheels.array_at(ud, n, 3)), (n, 2))
-        out = carray(_f64(base + 8 * wheels.array_at(ud, n, 4)), 2 * n)
-    if held:  # the wheel speed loop on held wheel speeds or (v, w)
-        new = wheels.held(ud, t, qvel, ctrl, wheels.arrays(ud, n)[0], n, held)
-    else:
-        new = onboard.step(ud, t, pos, vel, out)
-    if wheeled:
-        if not held:
+        if held:
+            new = wheels.held(ud, t, qvel, ctrl, wheels.arrays(ud, n)[0], n, held)
+        else:
+            pos = carray(_f64(base + 8 * wheels.array_at(ud, n, 2)), (n, 2))
+            vel = carray(_f64(base + 8 * wheels.array_at(ud, n, 3)), (n, 2))
+            out = carray(_f64(base + 8 * wheels.array_at(ud, n, 4)), 2 * n)
+            new = onboard.step(ud, t, pos, vel, out, imperfect)
             wheels.torques(ud, qpos, qvel, ctrl)
         pos = carray(_f64(base + 8 * wheels.array_at(ud, n, 0)), (n, 2))  # chassis centres
         vel = carray(_f64(base + 8 * wheels.array_at(ud, n, 1)), (n, 2))
@@ -142,13 +152,13 @@ def control(m, d):
         _record(ud, d, t, pos, vel, n)
 
 
-@numba.cfunc(types.void(types.intp, types.intp), cache=True, error_model="numpy")
-def passive(m, d):
+@jit
+def _passive(d, wheeled):
     ud = _userdata(d)
-    if ud.size == 0:
+    if ud.size == 0 or (ud[onboard.PLANT] > 0.0) != (wheeled is not None):
         return
     n = int(ud[onboard.N])
-    if ud[onboard.PLANT] > 0.0:  # a wheeled plant: the chassis drag
+    if wheeled is not None:  # the chassis drag
         qvel = carray(_f64(_address(d, QVEL)), wheels.NV * n)
         wheels.friction(ud, qvel, carray(_f64(_address(d, QFRC)), wheels.NV * n))
         return
@@ -156,7 +166,62 @@ def passive(m, d):
     onboard.friction(ud, vel, carray(_f64(_address(d, QFRC)), 2 * n))
 
 
-def build(offsets, contacts):
-    """The compiled ``(control, passive)`` (the arguments are checked against the constants)."""
+# --- the variants, each compiled (or loaded from the cache) on first use -------------------------
+# One function each, spelt out: numba caches a cfunc by its own source lines.
+_SIG = types.void(types.intp, types.intp)
+
+
+def _point_mass():
+    @numba.cfunc(_SIG, cache=True, error_model="numpy")
+    def control_point_mass(m, d):
+        _control(d, None, None)
+
+    return control_point_mass, _passives()[0]
+
+
+def _imperfect():
+    @numba.cfunc(_SIG, cache=True, error_model="numpy")
+    def control_imperfect(m, d):
+        _control(d, True, None)
+
+    return control_imperfect, _passives()[0]
+
+
+def _wheeled():
+    @numba.cfunc(_SIG, cache=True, error_model="numpy")
+    def control_wheeled(m, d):
+        _control(d, None, True)
+
+    return control_wheeled, _passives()[1]
+
+
+def _wheeled_imperfect():
+    @numba.cfunc(_SIG, cache=True, error_model="numpy")
+    def control_wheeled_imperfect(m, d):
+        _control(d, True, True)
+
+    return control_wheeled_imperfect, _passives()[1]
+
+
+@functools.cache
+def _passives():
+    @numba.cfunc(_SIG, cache=True, error_model="numpy")
+    def passive_point_mass(m, d):
+        _passive(d, None)
+
+    @numba.cfunc(_SIG, cache=True, error_model="numpy")
+    def passive_wheeled(m, d):
+        _passive(d, True)
+
+    return passive_point_mass, passive_wheeled
+
+
+BUILDERS = {"point_mass": _point_mass, "imperfect": _imperfect, "wheeled": _wheeled,
+            "wheeled_imperfect": _wheeled_imperfect}  # fmt: skip
+
+
+def build(variant, offsets, contacts):
+    """The compiled ``(control, passive)`` of ``variant`` (a key of :data:`BUILDERS`; the
+    arguments are checked against the constants)."""
     assert offsets == _O and contacts == CONTACTS
-    return control, passive
+    return BUILDERS[variant]()

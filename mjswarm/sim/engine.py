@@ -7,7 +7,9 @@ the byte offsets of :mod:`mjswarm.sim.offsets`; the law, its state and the recor
 address in the world's ``userdata``), so many worlds step at once on threads under the same
 pointers, whatever their kinds: the law dispatches on the codes in each world's memory, through
 the dispatch the registry generates (:mod:`mjswarm.robot.dispatch`) for the kinds registered
-when the callbacks are first built in a process. How it works: ``docs/engine.md``.
+when the callbacks are first built in a process. They come in variants (:data:`VARIANTS`), each
+compiled on first use and holding only the code of its plant and of a perfect or imperfect
+world: a world installs its own (:func:`variant_of`). How it works: ``docs/engine.md``.
 
 Cache: numba caches the compiled callbacks on disk in a folder named after a digest of every
 source of :mod:`mjswarm.robot`, of the plugins' kinds, of the generated dispatch and of the
@@ -122,39 +124,60 @@ def writable_cache(directory: Path) -> Path:
 
 _compile_lock = threading.Lock()
 COMPILED: dict[tuple[str, str], int] = {}  # (family, name) -> code of the kinds compiled here
+VARIANTS = ("point_mass", "imperfect", "wheeled", "wheeled_imperfect")  # sim/_cfuncs.py
 
 
-def callbacks():
-    """``(control, passive)``: the compiled C callbacks (numba ``CFunc``; install ``.ctypes``),
-    compiled now or loaded from the disk cache (once per process, whatever the threads)."""
+def variant_of(ud) -> str:
+    """The callbacks' variant a world's memory ``ud`` (written by
+    :func:`mjswarm.robot.onboard.write`) needs: its plant, and whether its world is imperfect."""
+    wheeled, imperfect = ud[onboard.PLANT] > 0.0, ud[onboard.IMPERFECT] > 0.0
+    return VARIANTS[2 * wheeled + imperfect]
+
+
+def callbacks(variant: str = "point_mass"):
+    """``(control, passive)``: the compiled C callbacks of ``variant`` (one of
+    :data:`VARIANTS`; numba ``CFunc``, install ``.ctypes``), compiled now or loaded from the
+    disk cache (once per process and variant, whatever the threads). Every variant of a process
+    dispatches the kinds registered when its first one was built."""
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
     with _compile_lock:
-        return _callbacks()
+        return _callbacks(variant)
 
 
 @functools.cache
-def _callbacks():
-    import numba
-
-    directory = writable_cache(cache_dir())  # binds the registry's dispatch (source_digest)
+def bound_cache_dir() -> Path:
+    """The cache folder of this process's compiled code: the registry's dispatch is bound now
+    (:func:`source_digest`), the folder made writable and the old ones pruned (once)."""
+    directory = writable_cache(cache_dir())
     prune(directory)
     COMPILED.update(dispatch.KINDS)
+    return directory
+
+
+@functools.cache
+def _callbacks(variant: str):
+    import numba
+
+    directory = bound_cache_dir()
     previous = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = str(directory)  # read when a caching function is created
-    timer = threading.Timer(COLD_NOTICE_AFTER, _notice)
+    timer = threading.Timer(COLD_NOTICE_AFTER, _notice, args=(variant,))
     timer.daemon = True
     timer.start()
     try:
-        from mjswarm.sim import _cfuncs  # compiles (or loads) the callbacks on import
+        from mjswarm.sim import _cfuncs
 
-        return _cfuncs.build(offsets.offsets(), samples.CONTACTS)
+        return _cfuncs.build(variant, offsets.offsets(), samples.CONTACTS)
     finally:
         timer.cancel()
         numba.config.CACHE_DIR = previous
 
 
-def _notice() -> None:
-    print("mjswarm: compiling the C callbacks (first run on this machine, after an update or "
-          "with new kinds, about 20 s; cached afterwards)", file=sys.stderr,
+def _notice(variant: str) -> None:
+    world = variant.replace("_", " ").replace("wheeled imperfect", "wheeled, imperfect")
+    print(f"mjswarm: compiling the C callbacks ({world}: first run on this machine, after an "
+          "update or with new kinds, about 15 s; cached afterwards)", file=sys.stderr,
           flush=True)  # fmt: skip
 
 
@@ -164,7 +187,7 @@ def check_compiled(law) -> None:
     Raises:
         ConfigError: a kind registered after the callbacks were built in this process.
     """
-    callbacks()
+    bound_cache_dir()
     for kind in law.kinds:
         if COMPILED.get((kind.family, kind.name)) != kind.code:
             raise ConfigError(
@@ -174,9 +197,9 @@ def check_compiled(law) -> None:
             )
 
 
-def pointers() -> tuple[ctypes._CFuncPtr, ctypes._CFuncPtr]:
-    """The ctypes pointers of the compiled control and passive callbacks."""
-    control, passive = callbacks()
+def pointers(variant: str = "point_mass") -> tuple[ctypes._CFuncPtr, ctypes._CFuncPtr]:
+    """The ctypes pointers of the compiled control and passive callbacks of ``variant``."""
+    control, passive = callbacks(variant)
     return control.ctypes, passive.ctypes
 
 
@@ -203,6 +226,8 @@ class World:
         ud = d.userdata
         onboard.write(ud[:size], law, n_robots, dt)
         self.heading = n_robots if ud[onboard.PLANT] > 0.0 else 0  # a wheeled plant's headings
+        self.variant = variant_of(ud)
+        callbacks(self.variant)  # compiled (or loaded) now, before the run
         self.buffer = samples.new_buffer(rows, n_robots, self.heading)
         ud[samples.HEADING] = self.heading
         ud[samples.BUF_ADDR] = float(self.buffer.ctypes.data)
@@ -211,8 +236,8 @@ class World:
         self.d = d
 
     def callbacks(self):
-        """The compiled callbacks' ctypes pointers (to install)."""
-        return pointers()
+        """The ctypes pointers (to install) of the compiled callbacks of this world's variant."""
+        return pointers(self.variant)
 
     def status(self) -> int:
         """The law's status word (0: fine; see :mod:`mjswarm.robot.onboard`); 0 after MuJoCo

@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 
 from mjswarm.robot import law as robot_law
+from mjswarm.robot import onboard
 from mjswarm.robot.controllers.common import SpeedController
 from mjswarm.robot.plant import Plant, drive_force, friction_force
 from mjswarm.sim import engine, samples, wheels
@@ -350,8 +351,11 @@ class Simulation:
         if bad is None and not warned and not status:
             return
         why = f"; MuJoCo warned {', '.join(warned)}" if warned else ""
-        if status:
+        if status & onboard.STATUS_NONFINITE:
             why += "; the compiled law computed a non-finite force or reference"
+        if status & ~onboard.STATUS_NONFINITE:
+            why += (f"; the compiled callbacks stopped (status {status}: other callbacks than "
+                    "this world's variant were installed, or a sample overflowed the buffer)")
         if bad is not None:
             why = f" (non-finite or beyond {DIVERGENCE_LIMIT:g}){why}"
             t, pos, vel, u = (rows[k][bad] for k in ("t", "pos", "vel", "u"))
