@@ -5,7 +5,7 @@ A row is ``t, pos (2N), vel (2N), v_ref (2N), u (2N), ncon, (geom1, geom2) x CON
 then, for a wheeled plant, the N headings [rad] (header word :data:`HEADING`: their count, 0 for
 the point mass, whose rows stay as they were); a buffer is ``[count, rows...]``. The compiled
 callbacks (:mod:`mjswarm.sim.engine`) and the Python reference callbacks
-(:class:`mjswarm.sim.simulation.PythonWorld`, :class:`mjswarm.sim.wheels.WheeledWorld`) write
+(:class:`mjswarm.sim.world.PythonWorld`, :class:`mjswarm.sim.wheels.WheeledWorld`) write
 the same rows.
 """
 

@@ -24,7 +24,6 @@ kept). Callbacks are process-global: they are installed only around a run and re
 
 from __future__ import annotations
 
-import math
 import sys
 from collections.abc import Callable, Sequence
 from typing import Protocol
@@ -39,6 +38,7 @@ from mjswarm.sim import engine, samples, wheels
 from mjswarm.sim.callbacks import MUJOCO_WARNINGS, installed_callbacks
 from mjswarm.sim.model import initial_data
 from mjswarm.sim.trajectory import SimulationError, Trajectory
+from mjswarm.sim.world import PythonWorld
 
 __all__ = [
     "ComposedLaw",
@@ -128,57 +128,6 @@ class ComposedLaw:
 
     def friction(self, vel):
         return friction_force(vel, self.plant.friction)
-
-
-class PythonWorld:
-    """The Python reference callbacks of one world: a :class:`ComposedLaw` (or any object with
-    its methods) in ``mjcb_control`` / ``mjcb_passive``, recording the rows the compiled engine
-    records. After MuJoCo resets a bad state (time goes back) it stops, as the engine does."""
-
-    def __init__(self, law, d: mujoco.MjData, n_robots: int, dt: float, *, rows: int,
-                 record_every: int = 1):  # fmt: skip
-        self.law, self.n, self.dt, self.every = law, n_robots, dt, record_every
-        self.heading = 0  # the point mass records no headings
-        self.buffer = samples.new_buffer(rows, n_robots)
-        self.state = self.pending = law.initial_state(n_robots)
-        self.state_time = -math.inf
-        self.sample = 0
-        self.stopped = False
-        self.v_ref = self.u = np.zeros((n_robots, 2))
-
-    def control(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
-        if self.stopped or d.time < self.state_time:
-            self.stopped = True
-            return
-        n = self.n
-        pos, vel = d.qpos.reshape(n, 2), d.qvel.reshape(n, 2)
-        new = d.time != self.state_time
-        if new:  # a new physics step: commit the last step's state
-            self.state, self.state_time = self.pending, d.time
-        with np.errstate(all="ignore"):  # IEEE semantics; non-finite results are caught per chunk
-            self.u, self.pending, self.v_ref = self.law.control(self.state, d.time, pos, vel,
-                                                                 self.dt)  # fmt: skip
-        d.ctrl[:] = self.u.ravel()
-        if new:
-            if self.sample % self.every == 0:
-                geoms = samples.collisions(d)
-                samples.write_row(self.buffer, n, d.time, pos, vel, self.v_ref, self.u,
-                                  len(geoms), geoms)  # fmt: skip
-            self.sample += 1
-
-    def passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
-        if not self.stopped:
-            with np.errstate(all="ignore"):
-                d.qfrc_passive[:] += self.law.friction(d.qvel.reshape(self.n, 2)).ravel()
-
-    def callbacks(self):
-        return self.control, self.passive
-
-    def status(self) -> int:
-        return 0
-
-    def record_all(self) -> None:
-        self.every = 1
 
 
 class Simulation:

@@ -10,15 +10,13 @@ field's reference at the points ahead [m/s] and the drive's force there [N] (the
 
 from __future__ import annotations
 
-import math
-
 import mujoco
 import numpy as np
 
 from mjswarm.robot import onboard
 from mjswarm.robot import wheels as compiled_wheels
 from mjswarm.robot.plants import diff_drive as dd
-from mjswarm.sim import samples
+from mjswarm.sim.world import PythonWorld
 
 SOURCE_WHEELS, SOURCE_UNICYCLE = compiled_wheels.SOURCE_WHEELS, compiled_wheels.SOURCE_UNICYCLE
 
@@ -28,21 +26,17 @@ def is_wheeled(plant) -> bool:
     return callable(getattr(plant, "wheel_words", None))
 
 
-class WheeledWorld:
+class WheeledWorld(PythonWorld):
     """The Python callbacks of one wheeled world around a ``ComposedLaw`` (its reference and
-    controller run at the points ahead), recording rows as :class:`PythonWorld` does."""
+    controller run at the points ahead), recording rows as :class:`PythonWorld` does, with the
+    headings."""
+
+    records_heading = True  # the rows end with the headings [rad]
 
     def __init__(self, law, d: mujoco.MjData, n_robots: int, dt: float, *, rows: int,
                  record_every: int = 1):  # fmt: skip
-        self.law, self.n, self.dt, self.every = law, n_robots, dt, record_every
+        super().__init__(law, d, n_robots, dt, rows=rows, record_every=record_every)
         self.p = law.plant.wheel_words()
-        self.heading = n_robots  # the rows end with the headings [rad]
-        self.buffer = samples.new_buffer(rows, n_robots, n_robots)
-        self.state = self.pending = law.initial_state(n_robots)
-        self.state_time = -math.inf
-        self.sample = 0
-        self.stopped = False
-        self.v_ref = self.u = np.zeros((n_robots, 2))
         self.source, self.rows = onboard.SOURCE_FIELD, np.zeros((n_robots, 4))
 
     def hold(self, source: int, rows) -> None:
@@ -53,14 +47,11 @@ class WheeledWorld:
             self.n, 4)  # fmt: skip
 
     def control(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
-        if self.stopped or d.time < self.state_time:
-            self.stopped = True
+        new = self.begin(d)
+        if new is None:
             return
         n, p = self.n, self.p
         s = dd.state(d.qpos, d.qvel, n)
-        new = d.time != self.state_time
-        if new:
-            self.state, self.state_time = self.pending, d.time
         with np.errstate(all="ignore"):
             if self.source >= SOURCE_WHEELS:
                 ref = self.rows[:, :2]
@@ -77,12 +68,7 @@ class WheeledWorld:
                 tau = dd.wheel_torques(self.u, s["heading"], fwd, s["omega"], s["wheels"],
                                        self.dt, p)  # fmt: skip
         d.ctrl[:] = tau.ravel()
-        if new:
-            if self.sample % self.every == 0:
-                geoms = samples.collisions(d)
-                samples.write_row(self.buffer, n, d.time, s["centre"], s["vel"], self.v_ref,
-                                  self.u, len(geoms), geoms, s["heading"])  # fmt: skip
-            self.sample += 1
+        self.record(d, new, s["centre"], s["vel"], s["heading"])
 
     def passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         if not self.stopped:
@@ -91,12 +77,3 @@ class WheeledWorld:
                 vel = d.qvel[: dd.NV * n].reshape(n, dd.NV)[:, :2]
                 frc = d.qfrc_passive[: dd.NV * n].reshape(n, dd.NV)
                 frc[:, :2] += dd.drag(vel, self.law.plant.friction)
-
-    def callbacks(self):
-        return self.control, self.passive
-
-    def status(self) -> int:
-        return 0
-
-    def record_all(self) -> None:
-        self.every = 1
