@@ -85,7 +85,11 @@ class Batch:
         self.scenario = first.task.scenario
         spec = first.action_spec()
         self.action_shape = (self.n_worlds, *spec.shape)
-        self.action_low, self.action_high = float(spec.minimum.item()), float(spec.maximum.item())
+        low, high = (np.broadcast_to(x, spec.shape) for x in (spec.minimum, spec.maximum))
+        if np.all(low == low.flat[0]) and np.all(high == high.flat[0]):  # one bound: floats
+            self.action_low, self.action_high = float(low.flat[0]), float(high.flat[0])
+        else:  # the unicycle's (v, w): the (N, 2) bounds, which broadcast over the worlds
+            self.action_low, self.action_high = low.copy(), high.copy()
         self.observation_shapes = {k: (self.n_worlds, *s.shape)
                                    for k, s in first.observation_spec().items()}  # fmt: skip
         self._obs = [None] * self.n_worlds

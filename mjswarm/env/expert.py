@@ -43,6 +43,11 @@ def field_reference(env: control.Environment) -> tuple[np.ndarray, np.ndarray]:
 def expert_policy(env: control.Environment) -> Callable[[dm_env.TimeStep], np.ndarray]:
     """The paper's field (+ speed controller in force mode) as a policy of ``env``."""
     task = env.task
+    if task.mode not in ("force", "velocity"):
+        from mjswarm.checks import ConfigError
+
+        raise ConfigError(f"expert_policy drives control 'force' or 'velocity', not control "
+                          f"{task.mode!r} (load the environment in one of those)")  # fmt: skip
     if task.mode == "velocity":
 
         def velocity(time_step: dm_env.TimeStep) -> np.ndarray:

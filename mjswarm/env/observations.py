@@ -13,6 +13,8 @@ key                 shape        content
 ``neighbour_mask``  (N, K)       1.0 for a sensed neighbour in the slot, 0.0 for padding
 ``obstacles``       (N, K_o, 2)  ``p_o - p_i`` of the K_o nearest sensed obstacles [m]
 ``obstacle_mask``   (N, K_o)     1.0 for a sensed obstacle in the slot, 0.0 for padding
+``heading``         (N, 2)       a wheeled plant's only: ``(cos th_i, sin th_i)`` of its
+                                 chassis heading (its compass, exact in an imperfect world)
 =================== ============ ==========================================================
 
 A neighbour or obstacle is *sensed* when its distance is at most ``sensing_range`` [m] (the
@@ -39,8 +41,10 @@ KEYS = (
 )
 
 
-def observation_specs(n_robots: int, k_neighbours: int, k_obstacles: int) -> OrderedDict:
-    """The exact ``dm_env`` specs of :func:`observe`'s arrays, named by their keys."""
+def observation_specs(n_robots: int, k_neighbours: int, k_obstacles: int, *,
+                      heading: bool = False) -> OrderedDict:  # fmt: skip
+    """The exact ``dm_env`` specs of :func:`observe`'s arrays, named by their keys (and, with
+    ``heading``, a wheeled plant's ``heading`` (N, 2), last)."""
     n, k, ko = n_robots, k_neighbours, k_obstacles
     shapes = {
         "position": (n, 2),
@@ -51,7 +55,9 @@ def observation_specs(n_robots: int, k_neighbours: int, k_obstacles: int) -> Ord
         "obstacles": (n, ko, 2),
         "obstacle_mask": (n, ko),
     }
-    return OrderedDict((key, specs.Array(shapes[key], np.float64, name=key)) for key in KEYS)
+    keys = (*KEYS, "heading") if heading else KEYS
+    shapes["heading"] = (n, 2)
+    return OrderedDict((key, specs.Array(shapes[key], np.float64, name=key)) for key in keys)
 
 
 def nearest_sensed(rel: np.ndarray, k: int, sensing_range: float, exclude_self: bool,

@@ -11,9 +11,10 @@ action, on the compiled engine (:func:`mjswarm.env.load`).
 Agents ``robot_0 ... robot_{N-1}`` (``possible_agents``). Agent i's observation is row i of
 :mod:`mjswarm.env.observations` as a ``gymnasium.spaces.Dict``: ``position``, ``velocity``,
 ``target`` (2,), ``neighbours`` (K, 4), ``neighbour_mask`` (K,), ``obstacles`` (K_o, 2),
-``obstacle_mask`` (K_o,); its action a ``Box`` (2,): a force [N] or a reference velocity [m/s]
-within the task's bounds. Spaces are built once: ``observation_space(agent)`` returns the same
-object on every call.
+``obstacle_mask`` (K_o,) (a wheeled plant's also ``heading`` (2,)); its action a ``Box`` (2,): a
+force [N], a reference velocity [m/s], wheel speeds [rad/s] or ``(v, w)`` within the task's
+bounds (:mod:`mjswarm.env.tasks`). Spaces are built once: ``observation_space(agent)`` returns
+the same object on every call.
 
 Agents leave as PettingZoo expects (removed from ``agents`` after the step that ends them, never
 revived): a robot in a contact (another robot or an obstacle post, at any physics step of the
@@ -69,8 +70,9 @@ class SwarmParallelEnv(ParallelEnv):
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._live = np.zeros(n, dtype=bool)
         self._bound = floor_half_size(scenario)
-        spec = self.env.action_spec()
-        self._low, self._high = float(spec.minimum.item()), float(spec.maximum.item())
+        spec = self.env.action_spec()  # one robot's row of the bounds (the unicycle's differ)
+        self._low = np.broadcast_to(spec.minimum, spec.shape)[0].astype(np.float64)
+        self._high = np.broadcast_to(spec.maximum, spec.shape)[0].astype(np.float64)
         self._obs_spec = self.env.observation_spec()
         self._obs_spaces: dict = {}
         self._action_spaces: dict = {}
@@ -116,9 +118,9 @@ class SwarmParallelEnv(ParallelEnv):
         agents = self.agents
         ts = self.env.step(a)
         physics, task = self.env.physics, self.env.task
-        pos = physics.data.qpos.reshape(n, 2)
+        pos = physics.positions()
         touched = physics.drive.touched.copy()
-        value = task.reward(pos, physics.data.qvel.reshape(n, 2), task._current(physics))
+        value = task.reward(pos, physics.velocities(), task._current(physics))
         ended_all = ts.last()
         success = ended_all and task.ended == "success"
         outside = np.any(np.abs(pos) > self._bound, axis=1)
@@ -144,9 +146,8 @@ class SwarmParallelEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         """The global state: every robot's position and velocity (N, 4)."""
-        d = self.env.physics.data
-        n = len(self.possible_agents)
-        return np.concatenate([d.qpos.reshape(n, 2), d.qvel.reshape(n, 2)], axis=1)
+        physics = self.env.physics
+        return np.concatenate([physics.positions(), physics.velocities()], axis=1)
 
     def _split(self, observation, agents):
         return {

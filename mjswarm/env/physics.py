@@ -42,18 +42,64 @@ from dm_control.mujoco import wrapper
 from dm_control.rl import control
 from scipy.spatial import cKDTree
 
+from mjswarm.checks import ConfigError, show
 from mjswarm.robot import onboard
 from mjswarm.robot.law import Law
 from mjswarm.robot.plant import Plant
+from mjswarm.robot.plants import diff_drive as dd
 from mjswarm.scenarios.config import Scenario
-from mjswarm.sim import engine, samples
+from mjswarm.sim import engine, samples, wheels
 from mjswarm.sim.callbacks import MUJOCO_WARNINGS, installed_callbacks
 from mjswarm.sim.model import KEYFRAME, build_model
 from mjswarm.sim.samples import DIVERGENCE_LIMIT
 from mjswarm.sim.simulation import ComposedLaw
 from mjswarm.studies.run import check_backend
 
-MODES = ("force", "velocity")
+MODES = ("force", "velocity", "wheels", "unicycle")
+WHEEL_MODES = ("wheels", "unicycle")  # a wheeled plant's only (held wheel speeds, (v, w))
+SOURCES = {"force": onboard.SOURCE_FORCE, "velocity": onboard.SOURCE_VELOCITY,
+           "wheels": wheels.SOURCE_WHEELS, "unicycle": wheels.SOURCE_UNICYCLE}  # fmt: skip
+
+
+def modes_of(plant) -> tuple[str, ...]:
+    """The control modes of ``plant``: all of :data:`MODES` for a wheeled plant, ``force`` and
+    ``velocity`` for the point mass."""
+    return MODES if wheels.is_wheeled(plant) else MODES[:2]
+
+
+def check_mode(mode, plant) -> str:
+    """``mode`` if ``plant`` takes it, else a :class:`ConfigError` naming ``control``, the value
+    and the allowed modes (and the plant, for a wheel mode on the point mass)."""
+    allowed = modes_of(plant)
+    if isinstance(mode, str) and mode in allowed:
+        return mode
+    names = ", ".join(map(repr, allowed))
+    if isinstance(mode, str) and mode in MODES:
+        raise ConfigError(f"control {mode!r} needs a wheeled plant (plant.kind 'diff_drive' or "
+                          f"'epuck'), not plant.kind {plant.kind!r}; allowed: {names}")  # fmt: skip
+    raise ConfigError(f"control must be one of {names}, got {show(mode)}")
+
+
+def action_bounds(mode: str, plant) -> tuple[str, object, object]:
+    """The action's name and its element bounds ``(name, minimum, maximum)`` in ``mode``:
+    ``force`` [N] within ``max_force``, ``v_ref`` [m/s] within ``max_speed``,
+    ``wheel_speeds`` (left, right) [rad/s] within ``max_wheel_speed``, ``unicycle`` ``(v, w)``
+    within ``r max_wheel_speed`` [m/s] and the mapping's turn rate limit ``min(max_turn_rate,
+    2 r max_wheel_speed / b)`` [rad/s] (the wheels' motors saturate a pair beyond their speed)."""
+    if mode == "force":
+        return "force", -plant.max_force, plant.max_force
+    if mode == "velocity":
+        return "v_ref", -plant.max_speed, plant.max_speed
+    if mode == "wheels":
+        return "wheel_speeds", -plant.max_wheel_speed, plant.max_wheel_speed
+    v, w = unicycle_limits(plant)
+    return "unicycle", np.array([-v, -w]), np.array([v, w])
+
+
+def unicycle_limits(plant) -> tuple[float, float]:
+    """The largest forward speed [m/s] and turn rate [rad/s] of a wheeled plant's ``(v, w)``."""
+    top = plant.wheel_radius * plant.max_wheel_speed
+    return top, min(plant.max_turn_rate, 2 * top / plant.axle)
 
 
 class HeldForce:
@@ -77,18 +123,24 @@ class Drive:
         plant: the robots' plant (friction, limits).
         n_robots: N.
         dt: the physics step [s].
-        mode: ``"force"`` or ``"velocity"``.
+        mode: one of :func:`modes_of` the plant.
         controller: the speed controller of velocity mode (a registered kind's parameters).
         geom_robot: the robot of every geom (-1 for none), to mark the robots in a contact.
+
+    A wheeled plant runs :func:`mjswarm.sim.wheels.loop`: the law at the points ahead
+    (``force``, ``velocity``) or the wheel speed loop on the held rows (``wheels``,
+    ``unicycle``).
     """
 
     compiled = False
 
     def __init__(self, plant: Plant, n_robots: int, dt: float, mode: str, controller=None,
                  geom_robot: np.ndarray | None = None):  # fmt: skip
-        if mode not in MODES:
-            raise ValueError(f"control must be one of {MODES}, got {mode!r}")
-        self.n, self.dt, self.mode = n_robots, dt, mode
+        self.n, self.dt, self.mode = n_robots, dt, check_mode(mode, plant)
+        self.wheeled = wheels.is_wheeled(plant)
+        self.words = plant.wheel_words() if self.wheeled else None
+        self.source = SOURCES[mode]
+        self.rows = np.zeros((n_robots, 4))  # the wheel modes' held rows
         self.geom_robot = geom_robot
         self.touched = np.zeros(n_robots, dtype=bool)
         self.v_ref = np.zeros((n_robots, 2))
@@ -109,15 +161,19 @@ class Drive:
         self.v_ref[:] = 0.0
         self.dv_ref[:] = 0.0
         self.held.u[:] = 0.0
+        self.rows[:] = 0.0
         self.u = np.zeros((self.n, 2))
         self.contacts = 0
         self.touched[:] = False
 
     def hold(self, command: np.ndarray, dv_ref: np.ndarray | None = None) -> None:
-        """Hold ``command`` (N, 2) (a force [N] or a reference velocity [m/s]) over the next
-        control step, with ``dv_ref`` (N, 2) [m/s^2] the velocity mode's feed-forward."""
+        """Hold ``command`` (N, 2) (a force [N], a reference velocity [m/s], wheel speeds
+        [rad/s] or ``(v, w)`` [m/s, rad/s]) over the next control step, with ``dv_ref`` (N, 2)
+        [m/s^2] the velocity mode's feed-forward."""
         if self.mode == "force":
             self.held.u[:] = command
+        elif self.mode in WHEEL_MODES:
+            self.rows[:, :2] = command
         else:
             self.v_ref[:] = command
             self.dv_ref[:] = 0.0 if dv_ref is None else dv_ref
@@ -135,20 +191,30 @@ class Drive:
 
     def control(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         n = self.n
-        pos, vel = d.qpos.reshape(n, 2), d.qvel.reshape(n, 2)
         new = d.time != self.state_time
         if new:  # a new physics step: commit the last step's controller state
             self.state, self.state_time = self.pending, d.time
-            self.contacts += d.ncon > 0
-            if d.ncon and self.geom_robot is not None:
-                for geoms in (d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]):
-                    robots = self.geom_robot[geoms]
-                    self.touched[robots[robots >= 0]] = True
+            geoms = samples.collisions(d)  # not the wheels' and casters' floor contacts
+            self.contacts += len(geoms) > 0
+            if geoms and self.geom_robot is not None:
+                robots = self.geom_robot[np.asarray(geoms, dtype=np.int64).ravel()]
+                self.touched[robots[robots >= 0]] = True
+        if self.wheeled:
+            s = dd.state(d.qpos, d.qvel, n)
+            tau, self.u, self.pending, _ = wheels.loop(self.law, self.words, self.source,
+                                                       self.rows, self.state, d.time, s,
+                                                       self.dt)  # fmt: skip
+            d.ctrl[:] = tau.ravel()
+            return
+        pos, vel = d.qpos.reshape(n, 2), d.qvel.reshape(n, 2)
         with np.errstate(all="ignore"):  # non-finite results are caught after the step
             self.u, self.pending, _ = self.law.control(self.state, d.time, pos, vel, self.dt)
         d.ctrl[:] = self.u.ravel()
 
     def passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        if self.wheeled:
+            wheels.add_drag(d, self.n, self.law.plant.friction)
+            return
         with np.errstate(all="ignore"):
             d.qfrc_passive[:] += self.law.friction(d.qvel.reshape(self.n, 2)).ravel()
 
@@ -161,7 +227,8 @@ class CompiledDrive:
 
     Args:
         law: the packed :class:`mjswarm.robot.law.Law` (its controller tracks v_ref).
-        d: the world's data; n_robots: N; dt: the physics step [s]; mode: as :class:`Drive`.
+        d: the world's data; n_robots: N; dt: the physics step [s]; mode: as :class:`Drive`
+            (the wheel modes hold their rows in ``onboard``'s held rows, ``wheels.SOURCE_*``).
         geom_robot: the robot of every geom (-1 for none); radii: the robots' radius and the
             obstacles' (M,) [m], to mark the robots in a contact beyond the rows' 8 pairs.
         obstacles: (M, 2) [m].
@@ -174,7 +241,7 @@ class CompiledDrive:
         if mode not in MODES:
             raise ValueError(f"control must be one of {MODES}, got {mode!r}")
         self.law, self.d, self.n, self.dt, self.mode = law, d, n_robots, dt, mode
-        self.source = onboard.SOURCE_FORCE if mode == "force" else onboard.SOURCE_VELOCITY
+        self.source = SOURCES[mode]
         self.geom_robot, self.radius = geom_robot, radius
         self.obstacles = np.asarray(obstacles, float).reshape(-1, 2)
         self.obstacle_radii = np.asarray(obstacle_radii, float).reshape(-1)
@@ -269,7 +336,8 @@ def geom_robots(model: mujoco.MjModel, n_robots: int) -> np.ndarray:
 
 
 class SwarmPhysics(dm_mujoco.Physics):
-    """The physics of a scenario's swarm; robot i's world position is ``qpos[2i:2i+2]``.
+    """The physics of a scenario's swarm; robot i's world position is ``qpos[2i:2i+2]`` (a
+    wheeled plant's chassis centre: ``qpos[9i:9i+2]``, :mod:`mjswarm.sim.wheeled_model`).
 
     Build it with :meth:`from_scenario`. ``reset()`` goes to the scenario's keyframe
     (``initial``: robots at their starts, at rest) unless given another keyframe.
@@ -296,6 +364,8 @@ class SwarmPhysics(dm_mujoco.Physics):
         mujoco.mj_resetDataKeyframe(model, data.ptr, model.key(KEYFRAME).id)  # forward: qpos0
         physics = cls(data)  # stacks every robot at the origin (a contact per pair)
         physics.scenario = scenario
+        physics.wheeled = wheels.is_wheeled(scenario.plant)
+        physics.strides = (dd.NQ, dd.NV) if physics.wheeled else (2, 2)
         dt = float(physics.model.opt.timestep)
         n = scenario.n_robots
         geoms = geom_robots(model, n)
@@ -322,13 +392,27 @@ class SwarmPhysics(dm_mujoco.Physics):
         if hasattr(self, "drive"):
             self.drive.reset()
 
+    wheeled = False
+    strides = (2, 2)  # qpos, qvel words per robot
+
     def positions(self) -> np.ndarray:
         """Robot world positions (N, 2) [m] (a copy)."""
-        return self.data.qpos.reshape(-1, 2).copy()
+        return self.data.qpos.reshape(-1, self.strides[0])[:, :2].copy()
 
     def velocities(self) -> np.ndarray:
         """Robot velocities (N, 2) [m/s] (a copy)."""
-        return self.data.qvel.reshape(-1, 2).copy()
+        return self.data.qvel.reshape(-1, self.strides[1])[:, :2].copy()
+
+    def headings(self) -> np.ndarray | None:
+        """A wheeled plant's chassis headings (N,) [rad] (``None`` for the point mass)."""
+        if not self.wheeled:
+            return None
+        return dd.state(self.data.qpos, self.data.qvel, self.n_robots)["heading"]
+
+    def place(self, pos: np.ndarray) -> None:
+        """Put the robots at ``pos`` (N, 2) [m], at rest (their headings unchanged)."""
+        self.data.qpos.reshape(-1, self.strides[0])[:, :2] = pos
+        self.data.qvel[:] = 0.0
 
     sensed_states = None  # mjswarm.env.impaired.SensedStates of the task's observations
 
@@ -343,7 +427,7 @@ class SwarmPhysics(dm_mujoco.Physics):
         for piece in states.pieces(k, nstep):
             mujoco.mj_step(m, d, piece)
             k += piece
-            states.record(k, d.qpos.reshape(-1, 2), d.qvel.reshape(-1, 2))
+            states.record(k, self.positions(), self.velocities())
 
     def step(self, nstep: int = 1, *, install_callbacks: bool = True) -> None:
         """``nstep`` physics steps with this physics' callbacks installed around them

@@ -15,7 +15,7 @@ from mjswarm.env.arguments import (
     check_task_options,
     check_time_limit,
 )
-from mjswarm.env.physics import MODES, SwarmPhysics
+from mjswarm.env.physics import SwarmPhysics, check_mode
 from mjswarm.env.tasks import task_class
 from mjswarm.robot import kinds
 from mjswarm.scenarios import load_scenario
@@ -65,7 +65,9 @@ def load(
     Args:
         scenario: a bundled scenario name, a ``.toml`` path or a :class:`Scenario`.
         task: ``"aggregation"``, ``"formation"`` or ``"target_deployment"``.
-        control: ``"force"`` (N, 2) [N] or ``"velocity"`` (N, 2) [m/s].
+        control: ``"force"`` (N, 2) [N] or ``"velocity"`` (N, 2) [m/s]; a wheeled plant's
+            also ``"wheels"`` (N, 2) [rad/s] or ``"unicycle"`` ``(v, w)`` (N, 2) [m/s, rad/s]
+            (:data:`~mjswarm.env.physics.MODES`, :mod:`mjswarm.env.tasks`).
         seed: the seed of the task's start jitter.
         controller: the speed controller: ``None`` (the scenario's), a registered kind's name
             (``"pid"``, ``"smc"``: its default gains) or a kind's parameters; velocity mode
@@ -100,9 +102,7 @@ def load_with_model(scenario, task, control, *, seed, controller, control_timest
         scenario = with_changes(scenario, list(overrides))
     cls = task_class(task)
     check_task_options(cls, task_options)
-    if not isinstance(control, str) or control not in MODES:
-        allowed = ", ".join(map(repr, MODES))
-        raise ConfigError(f"control must be one of {allowed}, got {show(control)}")
+    check_mode(control, scenario.plant)
     n_sub_steps = check_control_timestep(control_timestep, scenario.timestep)
     limit = check_time_limit(time_limit, scenario.duration)
     check_control_steps(n_sub_steps * scenario.timestep, scenario.timestep, limit)

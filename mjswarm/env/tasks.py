@@ -22,6 +22,20 @@ differ in their reward and success test (:mod:`mjswarm.env.rewards`):
   control step) or ``"difference"``: ``(a_k - a_{k-1}) / control_timestep`` of successive
   actions (0 on an episode's first step).
 
+A wheeled plant (``diff_drive``, ``epuck``: ``docs/plants/diff_drive.md``) takes those two at the
+point ahead of its axle (its chassis centre is the observed ``position``), and two more, each
+tracked by the wheels' speed loop ``tau = k (w_ref - w)`` at every physics step:
+
+* ``control="wheels"``: ``wheel_speeds`` (left, right) [rad/s], each in ``[-max_wheel_speed,
+  max_wheel_speed]``;
+* ``control="unicycle"``: ``(v, w)``, the forward speed [m/s] in ``[-r max_wheel_speed,
+  r max_wheel_speed]`` and the turn rate [rad/s] within ``min(max_turn_rate, 2 r
+  max_wheel_speed / b)`` (:func:`mjswarm.env.physics.action_bounds`); the wheels get
+  ``(v -+ w b / 2) / r``, their motors saturating a pair beyond their top speed.
+
+Its observations add ``heading`` (:mod:`mjswarm.env.observations`). ``wheels`` or ``unicycle``
+on the point mass is a ``ConfigError`` naming the plant.
+
 Bad actions: a wrong shape or a non-finite element is a ``ValueError`` naming the action; an
 element out of bounds is clipped to the bounds (``out_of_bounds="clip"``, default) or a
 ``ValueError`` (``"error"``). Nothing is reset silently.
@@ -46,9 +60,10 @@ from dm_env import specs
 from mjswarm.analysis import formation
 from mjswarm.checks import ConfigError, choice, integer, number, show
 from mjswarm.env import lattice, observations, rewards, sensing
-from mjswarm.env.physics import MODES, SwarmPhysics
+from mjswarm.env.physics import SwarmPhysics, action_bounds, check_mode
 from mjswarm.robot.fields import clip_speed
 from mjswarm.scenarios.config import Scenario
+from mjswarm.sim.wheels import is_wheeled
 
 DV_REFS = ("zero", "difference")
 SENSING = ("scenario", "perfect")  # observations: as the scenario's [sensing] (issue 25), or true
@@ -63,7 +78,7 @@ class SwarmTask(control.Task):
 
     Args:
         scenario: the scenario (robots, target, obstacles, plant, field, formation).
-        mode: ``"force"`` or ``"velocity"``.
+        mode: ``"force"``, ``"velocity"``, or for a wheeled plant ``"wheels"``, ``"unicycle"``.
         seed: the seed of the start jitter's generator (``None``: fresh entropy).
         neighbours: K, the neighbour slots (default ``min(N - 1, 6)``).
         obstacles: K_o, the obstacle slots (default ``min(M, 4)``).
@@ -104,7 +119,8 @@ class SwarmTask(control.Task):
     ):
         self.scenario = scenario
         self.controller = scenario.controller if controller is None else controller
-        self.mode = choice("control", mode, MODES)
+        self.mode = check_mode(mode, scenario.plant)
+        self.wheeled = is_wheeled(scenario.plant)
         n, m = scenario.n_robots, len(scenario.obstacles)
         k = min(n - 1, 6) if neighbours is None else neighbours
         ko = min(m, 4) if obstacles is None else obstacles
@@ -124,11 +140,10 @@ class SwarmTask(control.Task):
         self.target = np.asarray(scenario.target.position, float)
         self.obstacle_pos = np.array([o.position for o in scenario.obstacles], float).reshape(-1, 2)
         self.d_des = scenario.formation.desired_distance
-        plant = scenario.plant
-        bound = plant.max_force if self.mode == "force" else plant.max_speed
-        action_name = "force" if self.mode == "force" else "v_ref"
-        self._action_spec = specs.BoundedArray((n, 2), np.float64, -bound, bound, action_name)
-        self._obs_spec = observations.observation_specs(n, self.k_neighbours, self.k_obstacles)
+        action_name, low, high = action_bounds(self.mode, scenario.plant)
+        self._action_spec = specs.BoundedArray((n, 2), np.float64, low, high, action_name)
+        self._obs_spec = observations.observation_specs(n, self.k_neighbours, self.k_obstacles,
+                                                        heading=self.wheeled)  # fmt: skip
         self._previous = None
         self._collided = False
         self._snapshot = None
@@ -148,8 +163,7 @@ class SwarmTask(control.Task):
     def initialize_episode(self, physics: SwarmPhysics) -> None:
         """The start (jittered from the scenario's) at rest; the drive's state is reset."""
         if self.start_jitter > 0:
-            physics.data.qpos[:] = self._jittered_start().ravel()
-            physics.data.qvel[:] = 0.0
+            physics.place(self._jittered_start())
         physics.drive.reset()
         if self.sensing == "scenario":  # issue 25: observe what the robots sense
             from mjswarm.env.impaired import SensedStates
@@ -173,7 +187,7 @@ class SwarmTask(control.Task):
                 element, or (``out_of_bounds="error"``) an element out of bounds.
         """
         a = self.checked_action(action)
-        if self.mode == "force":
+        if self.mode in ("force", "wheels", "unicycle"):
             physics.drive.hold(a)
         else:
             a, _ = clip_speed(a, np.zeros_like(a), self.scenario.plant.max_speed)
@@ -194,6 +208,13 @@ class SwarmTask(control.Task):
             self._snapshot = formation.snapshot(pos, self.d_des, radius=self.scenario.plant.radius)
 
     def get_observation(self, physics: SwarmPhysics) -> OrderedDict:
+        obs = self._observe(physics)
+        if self.wheeled:  # the compass: (cos, sin) of every chassis heading
+            heading = physics.headings()
+            obs["heading"] = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        return obs
+
+    def _observe(self, physics: SwarmPhysics) -> OrderedDict:
         if self._sensed is not None:  # the imperfect world (issue 25)
             return self._sensed.observe(
                 physics.velocities(), target=self.target, obstacles=self.obstacle_pos,
@@ -207,8 +228,10 @@ class SwarmTask(control.Task):
                     s.n_robots, self.k_neighbours, self.k_obstacles, self.target,
                     self.obstacle_pos, s.field.sensing_range, side=self.d_des,
                 )  # fmt: skip
-            return self._sensor.observe(physics.data.qpos.reshape(-1, 2),
-                                        physics.data.qvel.reshape(-1, 2))  # fmt: skip
+            if not physics.wheeled:
+                return self._sensor.observe(physics.data.qpos.reshape(-1, 2),
+                                            physics.data.qvel.reshape(-1, 2))  # fmt: skip
+            return self._sensor.observe(physics.positions(), physics.velocities())
         return observations.observe(
             physics.positions(),
             physics.velocities(),
@@ -269,8 +292,8 @@ class SwarmTask(control.Task):
         if out.any() and self.out_of_bounds == "error":
             i = int(np.argwhere(out)[0][0])
             raise ConfigError(
-                f"action {spec.name} must be within [{spec.minimum.item():g}, "
-                f"{spec.maximum.item():g}], got {a[i].tolist()} for robot {i}"
+                f"action {spec.name} must be within [{_bound(spec.minimum)}, "
+                f"{_bound(spec.maximum)}], got {a[i].tolist()} for robot {i}"
             )
         return np.clip(a, spec.minimum, spec.maximum)
 
@@ -294,6 +317,13 @@ class SwarmTask(control.Task):
             f"start_jitter {self.start_jitter:g} m: no start without overlaps in {START_TRIES} "
             "draws"
         )
+
+
+def _bound(value: np.ndarray) -> str:
+    """A spec's bound: one number, or a row's ``[a, b]`` (the unicycle's ``v`` and ``w``)."""
+    if value.size == 1:
+        return f"{value.item():g}"
+    return "[" + ", ".join(f"{x:g}" for x in value.ravel()) + "]"
 
 
 class Aggregation(SwarmTask):

@@ -26,6 +26,43 @@ def is_wheeled(plant) -> bool:
     return callable(getattr(plant, "wheel_words", None))
 
 
+def loop(law, p, source: int, rows, state, t: float, s, dt: float):
+    """One control call of the wheeled on-board loop (NumPy): ``(tau, u, pending, v_ref)``, the
+    wheel torques (N, 2) [N m], the recorded force (N, 2) and the controller's state after the
+    step (``state`` itself under a held source).
+
+    Args:
+        law: a ``ComposedLaw`` (its reference and controller run at the points ahead).
+        p: the plant's :meth:`~mjswarm.robot.plants.diff_drive.DiffDrive.wheel_words`.
+        source: :data:`SOURCE_WHEELS` or :data:`SOURCE_UNICYCLE` (the wheel speed loop on
+            ``rows`` (N, >= 2): wheel speeds [rad/s] or ``(v, w)`` [m/s, rad/s]; the recorded
+            reference is 0 and the recorded force the torques), else the law.
+        state, t, dt: the controller's state, the time [s] and the physics step [s].
+        s: :func:`mjswarm.robot.plants.diff_drive.state` of the world.
+    """
+    n = len(s["heading"])
+    with np.errstate(all="ignore"):
+        if source >= SOURCE_WHEELS:
+            ref = rows[:, :2]
+            if source == SOURCE_UNICYCLE:
+                ref = dd.unicycle_to_wheels(ref[:, 0], ref[:, 1], p[dd.R], p[dd.B])
+            tau = dd.wheel_speed_loop(ref, s["wheels"], p)
+            return tau, tau, state, np.zeros((n, 2))
+        point, pvel = dd.point_ahead(s["centre"], s["vel"], s["heading"], s["omega"], p[dd.L])
+        u, pending, v_ref = law.control(state, t, point, pvel, dt)
+        fwd = np.cos(s["heading"]) * s["vel"][:, 0] + np.sin(s["heading"]) * s["vel"][:, 1]
+        tau = dd.wheel_torques(u, s["heading"], fwd, s["omega"], s["wheels"], dt, p)
+    return tau, u, pending, v_ref
+
+
+def add_drag(d: mujoco.MjData, n: int, friction: float) -> None:
+    """Add the chassis drag ``-c |v| v`` [N] of ``n`` wheeled robots to ``d.qfrc_passive``."""
+    with np.errstate(all="ignore"):
+        vel = d.qvel[: dd.NV * n].reshape(n, dd.NV)[:, :2]
+        frc = d.qfrc_passive[: dd.NV * n].reshape(n, dd.NV)
+        frc[:, :2] += dd.drag(vel, friction)
+
+
 class WheeledWorld(PythonWorld):
     """The Python callbacks of one wheeled world around a ``ComposedLaw`` (its reference and
     controller run at the points ahead), recording rows as :class:`PythonWorld` does, with the
@@ -50,30 +87,12 @@ class WheeledWorld(PythonWorld):
         new = self.begin(d)
         if new is None:
             return
-        n, p = self.n, self.p
-        s = dd.state(d.qpos, d.qvel, n)
-        with np.errstate(all="ignore"):
-            if self.source >= SOURCE_WHEELS:
-                ref = self.rows[:, :2]
-                if self.source == SOURCE_UNICYCLE:
-                    ref = dd.unicycle_to_wheels(ref[:, 0], ref[:, 1], p[dd.R], p[dd.B])
-                tau = dd.wheel_speed_loop(ref, s["wheels"], p)
-                self.u, self.v_ref = tau, np.zeros((n, 2))
-            else:
-                point, pvel = dd.point_ahead(s["centre"], s["vel"], s["heading"], s["omega"],
-                                             p[dd.L])  # fmt: skip
-                self.u, self.pending, self.v_ref = self.law.control(self.state, d.time, point,
-                                                                     pvel, self.dt)  # fmt: skip
-                fwd = np.cos(s["heading"]) * s["vel"][:, 0] + np.sin(s["heading"]) * s["vel"][:, 1]
-                tau = dd.wheel_torques(self.u, s["heading"], fwd, s["omega"], s["wheels"],
-                                       self.dt, p)  # fmt: skip
+        s = dd.state(d.qpos, d.qvel, self.n)
+        tau, self.u, self.pending, self.v_ref = loop(self.law, self.p, self.source, self.rows,
+                                                     self.state, d.time, s, self.dt)  # fmt: skip
         d.ctrl[:] = tau.ravel()
         self.record(d, new, s["centre"], s["vel"], s["heading"])
 
     def passive(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         if not self.stopped:
-            n = self.n
-            with np.errstate(all="ignore"):
-                vel = d.qvel[: dd.NV * n].reshape(n, dd.NV)[:, :2]
-                frc = d.qfrc_passive[: dd.NV * n].reshape(n, dd.NV)
-                frc[:, :2] += dd.drag(vel, self.law.plant.friction)
+            add_drag(d, self.n, self.law.plant.friction)

@@ -16,6 +16,7 @@ from mjswarm import env
 from mjswarm.checks import ConfigError
 from mjswarm.cli import main
 from mjswarm.env import observations, rewards
+from mjswarm.env.physics import modes_of
 from mjswarm.scenarios import load_scenario
 from mjswarm.studies.run import run_scenario
 
@@ -66,8 +67,11 @@ class TestTargetDeploymentForce(_SuiteMixin, unittest.TestCase):
 
 
 def test_the_suite_covers_every_task_and_mode():
+    """Every point-mass mode (the wheel modes: ``tests/env/test_wheel_modes.py``)."""
     covered = {(c.task, c.control) for c in _SuiteMixin.__subclasses__()}
-    assert covered == {(t, m) for t in env.TASKS for m in env.MODES}
+    modes = modes_of(load_scenario("paper").plant)
+    assert modes == ("force", "velocity")
+    assert covered == {(t, m) for t in env.TASKS for m in modes}
 
 
 def test_a_short_episode_lasts_its_time_limit_in_whole_control_steps():
