@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from mjswarm import palette
+from mjswarm.output.recording import heading
 from mjswarm.output.recording.geometry import log_reference_geometry, scenario_markdown
 
 
@@ -219,6 +220,7 @@ class RunLogger:
             )
             dark = (self.colors * 0.6).astype(np.uint8)
             log(self.path("arena", "force"), rr.Arrows2D.from_fields(colors=dark), static=True)
+        heading.log_style(log, self.path, s, self.colors)  # a wheeled plant's headings
         if self._impaired is not None:
             self._impaired.log_styles(self._stream, self.path)
 
@@ -346,6 +348,7 @@ class RunLogger:
         send(
             self.path("arena", "paths"), idx, rr.LineStrips2D.columns(strips=seg).partition(per_row)
         )
+        heading.log_headings(send, self.path, traj, ks, idx, flat, self.scenario.plant.radius)
         if not self.per_robot:
             return
         v_ref, u = traj.v_ref[ks], traj.u[ks]

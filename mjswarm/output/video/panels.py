@@ -15,7 +15,9 @@ text), with colours from :mod:`mjswarm.palette`:
   background), so a frame costs the same at the end of a run as at its start;
 * obstacle and target markers on top of the paths, and the robots as discs of
   :func:`marker_px` pixels in radius (at least; a robot larger on screen keeps its size) with
-  a dark rim, all robots in one batch;
+  a dark rim, all robots in one batch; a wheeled robot's heading as a spoke from its centre
+  through its rim (:mod:`~.heading`: 3 px thick at 720 p, 1 px on a 1000-robot swarm's 3 px
+  discs, where it still shows the heading to about 20 degrees);
 * the label (top left) and time, phase and playback speed (bottom left).
 
 A frame depends only on its index: the canvas is drawn segment by segment in one order
@@ -34,7 +36,7 @@ import numpy as np
 
 from mjswarm import palette
 from mjswarm.output import walls
-from mjswarm.output.video import failures, gl, raster
+from mjswarm.output.video import failures, gl, heading, raster
 from mjswarm.output.video.camera import Views, camera_views, project_top, sample_positions
 from mjswarm.output.video.legend import ScaleBar, error_key_patch, paste
 from mjswarm.output.video.scene import Decorations, Overlay, Scene, formation_polylines
@@ -161,6 +163,12 @@ class FixedPanel:
         self.radius = max(marker_px(height, s.n_robots), s.plant.radius * scale)
         self.style = RobotStyle.of(s) if style is None else style
         self.fill = self.style.identity
+        self.spoke_px = self.spoke_offsets = None  # a wheeled plant's heading spokes
+        if tr.heading is not None:
+            tip = heading.tips(tr.t, tr.pos, tr.heading, self.times, (self.radius + RIM_PX) / scale)
+            self.spoke_px = project_top(views, 0, tip, width, height).astype(np.float32)
+            width_px = max(1, round(heading.SPOKE_WIDTH * self.radius))
+            self.spoke_offsets = raster.square_offsets(width_px)
         path_width = max(2, round(height / 160)) if s.n_robots < SWARM_ROBOTS else 2
         self.failed = failures.failed_at(s, self.times)  # issue 25: (F, N) failed robots
         self.path_offsets = raster.square_offsets(path_width)
@@ -315,6 +323,8 @@ class FixedPanel:
         for marker_pts, rgb, offsets in self.markers:
             raster.stamp(out, marker_pts, rgb, offsets)
         raster.stamp_markers(out, pts, look.fill, self.radius, RIM_PX, look.rim)
+        if self.spoke_px is not None:
+            raster.stamp_spokes(out, pts, self.spoke_px[k], look.mark, self.spoke_offsets)
         if self.failed is not None:  # issue 25: failed robots grey in a red ring
             failures.mark_failed(out, pts, self.failed[k], self.radius)
         if self._overlay is None:
@@ -397,6 +407,7 @@ class _RunFrames:
         self.n_frames = len(own)  # later frames hold the last one
         self.times = own
         self.pos = sample_positions(tr.t, tr.pos, own)  # (F, N, 2)
+        self.e = None if tr.heading is None else heading.directions(tr.t, tr.heading, own)
         self.phase = [PHASE_NAMES[p] for p in phase_at(result.phases, own)]
         self.views = camera_views(
             self.pos,
@@ -447,7 +458,11 @@ class _RunFrames:
 
         from mjswarm.sim.simulation import installed_callbacks
 
-        self.data.qpos[:] = self.pos[k].ravel()
+        e = None if self.e is None else self.e[k]  # a wheeled plant: posed, with a spoke
+        if e is None:
+            self.data.qpos[:] = self.pos[k].ravel()
+        else:
+            self.data.qpos[:] = heading.replay_qpos(self.scenario.plant, self.pos[k], e)
         self.data.qvel[:] = 0.0
         with installed_callbacks(None, None):  # a replay runs no controller
             mujoco.mj_forward(self.model, self.data)
@@ -460,7 +475,7 @@ class _RunFrames:
         for flag in self._off_flags:
             r.scene.flags[flag] = False
         mpp = v.meters_per_pixel(k, self.height)
-        self.decorations.draw(Scene(r.scene), self.times[k], self.pos[k], mpp)
+        self.decorations.draw(Scene(r.scene), self.times[k], self.pos[k], mpp, directions=e)
         img = r.render()
         self.scale_bar.draw(img, 1.0 / mpp)  # at the look-at point in the perspective view
         if self.key is not None:

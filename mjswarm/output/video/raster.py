@@ -118,3 +118,13 @@ def segment_points(
     first = np.concatenate([[0], np.cumsum(steps + 1)[:-1]])
     w = ((np.arange(len(owner)) - first[owner]) / steps[owner])[:, None]
     return a[owner] + (b - a)[owner] * w, owner
+
+
+def stamp_spokes(img: np.ndarray, centres: np.ndarray, tips: np.ndarray, colors: np.ndarray,
+                 offsets: np.ndarray) -> None:  # fmt: skip
+    """Lines from ``centres (M, 2)`` to ``tips (M, 2)`` [px] in ``colors (M, 3)``, stamped with
+    the brush ``offsets`` every half pixel (the heading marks), spoke by spoke."""
+    if len(centres) == 0:
+        return
+    flat, owner = segment_points(np.asarray(centres, float), np.asarray(tips, float), 0.5)
+    stamp(img, flat, np.asarray(colors, np.uint8)[owner], offsets)

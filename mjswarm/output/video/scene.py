@@ -147,9 +147,11 @@ class Decorations:
             ),
         ]
 
-    def draw(self, scn: Scene, t: float, pos: np.ndarray, mpp: float) -> None:
+    def draw(self, scn: Scene, t: float, pos: np.ndarray, mpp: float, *,
+             directions: np.ndarray | None = None) -> None:  # fmt: skip
         """Draw the frame at time ``t`` [s] with robots at ``pos (N, 2)`` [m], ``mpp`` metres per
-        pixel at the look-at point."""
+        pixel at the look-at point; ``directions (N, 2)``: a wheeled plant's headings (unit
+        vectors), drawn as spokes from the centres through the discs' rims."""
         for poly, rgba, z in self.outlines:
             scn.polyline(poly, 2.0, rgba, z)
         look = self.style.frame(t, pos)
@@ -169,6 +171,13 @@ class Decorations:
         radius = max(max(4.0, self.height / 80) * mpp, 1.5 * self.plant_radius)
         for i, rgb in enumerate(look.fill):
             scn.disc(pos[i], radius, palette.rgba(rgb), 0.012)
+        if directions is not None:
+            from mjswarm.output.video.heading import SPOKE_WIDTH
+
+            width = max(1.0, SPOKE_WIDTH * radius / mpp)  # [px]
+            for i, rgb in enumerate(look.mark):
+                tip = pos[i] + radius * directions[i]
+                scn.segment(pos[i], tip, width, palette.rgba(rgb), 0.013)
 
 
 def _load_font(size: int):

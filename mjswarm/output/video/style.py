@@ -9,6 +9,9 @@ proximity edges (pure NumPy; the hook other markings plug into).
   lattice, red too far, saturated at ``±ERROR_LIMIT`` (:func:`error_rgb`); a robot with no
   neighbour is ``LONE``. Trails are then one neutral colour, so the lattice's colours stand out.
 * ``edges=True`` adds the proximity edges, each coloured by its own ``(d_ij - d) / d``.
+* A wheeled robot's heading mark (a spoke from its centre through its rim, drawn by the panels)
+  is ``MARK_DARK`` on a light fill and ``MARK_LIGHT`` on a dark one (:func:`mark_rgb`: the
+  fill's luma against ``MARK_LUMA``), so it shows on every robot colour and lattice error.
 
 :class:`RobotStyle` is the hook: :meth:`RobotStyle.frame` gives a :class:`FrameStyle` for the
 robots' positions at time ``t``; a subclass may change any robot's fill or rim (to mark a failed
@@ -29,6 +32,8 @@ ERROR_COLOURS = np.array([[40, 110, 235], [30, 30, 36], [235, 55, 40]], float)  
 LONE = (150, 150, 150)  # a robot without a neighbour
 TRAIL = (110, 110, 120)  # the trails of a swarm coloured by error
 RIM = (24, 24, 28)  # the dark ring around a robot's disc
+MARK_LIGHT, MARK_DARK = (250, 250, 250), RIM  # a heading mark on a dark / a light fill
+MARK_LUMA = 150  # [0-255] the fill's luma (ITU-R BT.601) above which its mark is dark
 
 
 def error_rgb(error: np.ndarray) -> np.ndarray:
@@ -56,15 +61,28 @@ def robot_errors(pos: np.ndarray, d: float, kappa: float) -> tuple[np.ndarray, .
     return errors, edges, e
 
 
+def mark_rgb(fill: np.ndarray) -> np.ndarray:
+    """The heading marks' RGB bytes ``(N, 3)`` on discs of ``fill (N, 3)`` (module docstring)."""
+    luma = np.asarray(fill, float) @ np.array([0.299, 0.587, 0.114])
+    return np.where((luma > MARK_LUMA)[:, None], np.uint8(MARK_DARK), np.uint8(MARK_LIGHT))
+
+
 @dataclass
 class FrameStyle:
     """What is drawn of the robots in one frame: ``fill (N, 3)`` and ``rim (N, 3)`` RGB bytes,
-    the ``edges (E, 2)`` to draw (robot indices) and their ``edge_rgb (E, 3)``."""
+    the ``edges (E, 2)`` to draw (robot indices) and their ``edge_rgb (E, 3)``; ``mark (N,
+    3)``: the heading marks' colours (default :func:`mark_rgb` of the fill; only a wheeled
+    plant's robots draw one)."""
 
     fill: np.ndarray
     rim: np.ndarray
     edges: np.ndarray
     edge_rgb: np.ndarray
+    mark: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.mark is None:
+            self.mark = mark_rgb(self.fill)
 
 
 class RobotStyle:
