@@ -286,19 +286,24 @@ def plugin_rows(quick: bool) -> None:
 
 
 def bench_compile(quick: bool) -> None:
-    """Cold (empty cache folder) and warm compile of the C callbacks, each in a new process."""
+    """Cold (empty cache folder) and warm compile of each variant of the C callbacks, each in a
+    new process (the point mass's is what the paper's first run waits for)."""
     import subprocess
     import sys
     import tempfile
 
-    code = "from mjswarm.sim import engine; engine.callbacks()"
-    with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        for label in ("cold (empty cache)", "warm (cache loaded)"):
-            start = time.perf_counter()
-            subprocess.run([sys.executable, "-c", code], env=env, check=True)
-            print(f"compile the C callbacks, {label}: {time.perf_counter() - start:.1f} s "
-                  "(whole process, imports included)")  # fmt: skip
+    variants = ("point_mass",) if quick else ("point_mass", "imperfect", "wheeled",
+                                              "wheeled_imperfect")  # fmt: skip
+    for variant in variants:
+        code = f"from mjswarm.sim import engine; engine.callbacks({variant!r})"
+        with tempfile.TemporaryDirectory() as cache:
+            env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+            for label in ("cold (empty cache)", "warm (cache loaded)"):
+                start = time.perf_counter()
+                subprocess.run([sys.executable, "-c", code], env=env, check=True)
+                print(f"compile the C callbacks, {variant}, {label}: "
+                      f"{time.perf_counter() - start:.1f} s (whole process, imports included)",
+                      flush=True)  # fmt: skip
 
 
 def _grid_swarm(n: int):
