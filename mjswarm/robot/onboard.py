@@ -318,13 +318,15 @@ def drive(ux, uy, vx, vy, friction, mass, dt, max_force, max_speed, speed_limit)
 
 
 @jit
-def step(ud, t, pos, vel, ctrl, imperfect=None):
+def step(ud, t, pos, vel, ctrl, perfect=True, imperfect=None):
     """One control call at time ``t`` [s]: commit the state if ``t`` is new, then compute every
     robot's force into ``ctrl`` (2N,) and the world's memory. Returns whether ``t`` was new.
 
-    ``imperfect`` is ``None`` for a perfect world (header word ``IMPERFECT`` 0) and ``True``
-    for an imperfect one: the compiled callbacks pass a constant, so that each of their variants
-    (:mod:`mjswarm.sim.engine`) compiles one of the two paths only."""
+    For a perfect world (header word ``IMPERFECT`` 0) ``perfect`` is ``True`` and
+    ``imperfect`` ``None``; for an imperfect one the other way round. The compiled callbacks
+    pass them as constants, so that numba prunes the branch of the ``None`` one before typing
+    (it resolves ``is not None`` on a ``None`` argument only) and each of their variants
+    (:mod:`mjswarm.sim.engine`) compiles one of the two paths."""
     n, s_rows = int(ud[N]), int(ud[S_ROWS])
     size, at_state, at_pending = 2 * s_rows * n, int(ud[OFF_STATE]), int(ud[OFF_PENDING])
     new = t != ud[STATE_TIME]
@@ -332,9 +334,9 @@ def step(ud, t, pos, vel, ctrl, imperfect=None):
         for k in range(size):
             ud[at_state + k] = ud[at_pending + k]
         ud[STATE_TIME] = t
-    if imperfect is None:
+    if perfect is not None:
         _forces(ud, t, pos, vel, ctrl, new, None)
-    else:
+    if imperfect is not None:
         _forces(ud, t, pos, vel, ctrl, new, ud[int(ud[IMPERFECT]) :])
     return new
 

@@ -115,10 +115,11 @@ def _record(ud, d, t, pos, vel, n):
 
 
 @jit
-def _control(d, imperfect, wheeled):
-    """One control call on the world ``d``. ``imperfect`` and ``wheeled`` are ``None`` or
-    ``True``, constants of the variant (numba prunes the other branches before typing); a
-    world of another variant is left alone, with bit :data:`STATUS_VARIANT` of its status."""
+def _control(d, perfect, imperfect, point_mass, wheeled):
+    """One control call on the world ``d``. The flags are ``True`` or ``None``, constants of
+    the variant, one of each pair ``None``: numba prunes the ``None`` one's branches before
+    typing. A world of another variant is left alone, with bit :data:`STATUS_VARIANT` of its
+    status."""
     ud = _userdata(d)
     if ud.size == 0:
         return
@@ -129,11 +130,11 @@ def _control(d, imperfect, wheeled):
     n = int(ud[onboard.N])
     ctrl = carray(_f64(_address(d, CTRL)), 2 * n)
     t = carray(_f64(d + TIME), 1)[0]
-    if wheeled is None:
+    if point_mass is not None:
         pos = carray(_f64(_address(d, QPOS)), (n, 2))
         vel = carray(_f64(_address(d, QVEL)), (n, 2))
-        new = onboard.step(ud, t, pos, vel, ctrl, imperfect)
-    else:  # the loop runs on the points ahead (mjswarm.robot.wheels), or the held wheel loop
+        new = onboard.step(ud, t, pos, vel, ctrl, perfect, imperfect)
+    if wheeled is not None:  # the loop runs on the points ahead (robot.wheels), or held wheels
         base = _address(d, USERDATA)
         qpos = carray(_f64(_address(d, QPOS)), wheels.NQ * n)
         qvel = carray(_f64(_address(d, QVEL)), wheels.NV * n)
@@ -144,7 +145,7 @@ def _control(d, imperfect, wheeled):
             pos = carray(_f64(base + 8 * wheels.array_at(ud, n, 2)), (n, 2))
             vel = carray(_f64(base + 8 * wheels.array_at(ud, n, 3)), (n, 2))
             out = carray(_f64(base + 8 * wheels.array_at(ud, n, 4)), 2 * n)
-            new = onboard.step(ud, t, pos, vel, out, imperfect)
+            new = onboard.step(ud, t, pos, vel, out, perfect, imperfect)
             wheels.torques(ud, qpos, qvel, ctrl)
         pos = carray(_f64(base + 8 * wheels.array_at(ud, n, 0)), (n, 2))  # chassis centres
         vel = carray(_f64(base + 8 * wheels.array_at(ud, n, 1)), (n, 2))
@@ -153,17 +154,17 @@ def _control(d, imperfect, wheeled):
 
 
 @jit
-def _passive(d, wheeled):
+def _passive(d, point_mass, wheeled):
     ud = _userdata(d)
     if ud.size == 0 or (ud[onboard.PLANT] > 0.0) != (wheeled is not None):
         return
     n = int(ud[onboard.N])
+    if point_mass is not None:
+        vel = carray(_f64(_address(d, QVEL)), (n, 2))
+        onboard.friction(ud, vel, carray(_f64(_address(d, QFRC)), 2 * n))
     if wheeled is not None:  # the chassis drag
         qvel = carray(_f64(_address(d, QVEL)), wheels.NV * n)
         wheels.friction(ud, qvel, carray(_f64(_address(d, QFRC)), wheels.NV * n))
-        return
-    vel = carray(_f64(_address(d, QVEL)), (n, 2))
-    onboard.friction(ud, vel, carray(_f64(_address(d, QFRC)), 2 * n))
 
 
 # --- the variants, each compiled (or loaded from the cache) on first use -------------------------
@@ -174,46 +175,51 @@ _SIG = types.void(types.intp, types.intp)
 def _point_mass():
     @numba.cfunc(_SIG, cache=True, error_model="numpy")
     def control_point_mass(m, d):
-        _control(d, None, None)
+        _control(d, True, None, True, None)
 
-    return control_point_mass, _passives()[0]
+    return control_point_mass, _passive_point_mass()
 
 
 def _imperfect():
     @numba.cfunc(_SIG, cache=True, error_model="numpy")
     def control_imperfect(m, d):
-        _control(d, True, None)
+        _control(d, None, True, True, None)
 
-    return control_imperfect, _passives()[0]
+    return control_imperfect, _passive_point_mass()
 
 
 def _wheeled():
     @numba.cfunc(_SIG, cache=True, error_model="numpy")
     def control_wheeled(m, d):
-        _control(d, None, True)
+        _control(d, True, None, None, True)
 
-    return control_wheeled, _passives()[1]
+    return control_wheeled, _passive_wheeled()
 
 
 def _wheeled_imperfect():
     @numba.cfunc(_SIG, cache=True, error_model="numpy")
     def control_wheeled_imperfect(m, d):
-        _control(d, True, True)
+        _control(d, None, True, None, True)
 
-    return control_wheeled_imperfect, _passives()[1]
+    return control_wheeled_imperfect, _passive_wheeled()
 
 
 @functools.cache
-def _passives():
+def _passive_point_mass():
     @numba.cfunc(_SIG, cache=True, error_model="numpy")
     def passive_point_mass(m, d):
-        _passive(d, None)
+        _passive(d, True, None)
 
+    return passive_point_mass
+
+
+@functools.cache
+def _passive_wheeled():
     @numba.cfunc(_SIG, cache=True, error_model="numpy")
     def passive_wheeled(m, d):
-        _passive(d, True)
+        _passive(d, None, True)
 
-    return passive_point_mass, passive_wheeled
+    return passive_wheeled
 
 
 BUILDERS = {"point_mass": _point_mass, "imperfect": _imperfect, "wheeled": _wheeled,

@@ -303,8 +303,10 @@ class Simulation:
         if status & onboard.STATUS_NONFINITE:
             why += "; the compiled law computed a non-finite force or reference"
         if status & ~onboard.STATUS_NONFINITE:
-            why += (f"; the compiled callbacks stopped (status {status}: other callbacks than "
-                    "this world's variant were installed, or a sample overflowed the buffer)")
+            why += (
+                f"; the compiled callbacks stopped (status {status}: other callbacks than "
+                "this world's variant were installed, or a sample overflowed the buffer)"
+            )
         if bad is not None:
             why = f" (non-finite or beyond {DIVERGENCE_LIMIT:g}){why}"
             t, pos, vel, u = (rows[k][bad] for k in ("t", "pos", "vel", "u"))
