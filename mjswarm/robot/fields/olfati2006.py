@@ -71,6 +71,11 @@ EPS_RANGE = (1e-6, 1e3)  # [1/m] field.eps: below, the sigma-norm's sqrt(1 + eps
 D_DES, D_ALPHA, R_ALPHA, A, B, C, H_ALPHA, H_BETA, EPS, C_ALPHA, C_BETA, C_GAMMA, D_BETA = range(13)
 SENSING = 13
 C_BAR, D_CONTACT, D_BAR_ALPHA, D_BAR_BETA = range(14, 18)  # the barrier (c_bar 0: none)
+# derived words for the compiled kernels (pack): 1 / eps; per bump the end of its plateau in
+# sigma-distance, h |r|_s, and the scale of its polynomial's argument (_bump_words); d_a - c
+# and (a +- b) / 2; per barrier x_0 and c_bar / x_0
+INV_EPS, Z_PLATEAU_ALPHA, T_SCALE_ALPHA, Y_SHIFT, HALF_SUM, HALF_DIFF = range(18, 24)
+Z_PLATEAU_BETA, T_SCALE_BETA, X0_ALPHA, K_ALPHA, X0_BETA, K_BETA = range(24, 30)
 GAP_FLOOR = 1e-6  # the barrier's gap x is floored at this fraction of x_0
 
 
@@ -180,82 +185,119 @@ def kernel(pos, vel, target, obstacles, p, shapes=None):
 
 
 # --- scalar gains of the compiled loop (mjswarm.robot.onboard): the same equations per pair ----
+# Rewritten for speed (docs/fields/olfati2006.md, "The compiled kernel"): constants derived from
+# the parameters come packed (words 18.., :meth:`Olfati2006.pack`), one reciprocal replaces each
+# group of divisions, and the bump's cosine and sine come from two short polynomials.
+
+# fdlibm's __kernel_sin and __kernel_cos on [-pi/4, pi/4] (error < 1 ulp there)
+S1, S2, S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+S4, S5, S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+C1, C2, C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+C4, C5, C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+QUARTER_PI = 0.25 * math.pi
+
+
+@jit
+def _bump_tail(t):
+    """``((1 + cos x) / 2, sin x)`` for ``x = 2 t + pi/2`` in [0, pi], ``t`` in [-pi/4, pi/4]:
+    with ``s = sin t``, ``c = cos t``, ``(1 + cos x) / 2 = (c - s)^2 / 2`` and ``sin x = c^2 - s^2``
+    (absolute error below 5e-16 over the whole range; tests/robot/test_olfati2006_kernel.py)."""
+    z = t * t
+    s = t + t * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))))
+    c = 1.0 - 0.5 * z + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6)))))
+    m = c - s
+    return 0.5 * m * m, m * (c + s)
 
 
 @jit
 def _bump_scalar(z, h):
+    """``rho_h(z)`` and its slope (eq. 10), as :func:`bump` for one ``z``."""
     if z < 0.0 or z > 1.0:
         return 0.0, 0.0
     if z < h:
         return 1.0, 0.0
-    arg = math.pi * (z - h) / (1.0 - h)
-    return 0.5 * (1.0 + math.cos(arg)), -0.5 * math.pi / (1.0 - h) * math.sin(arg)
+    scale = 0.5 * math.pi / (1.0 - h)
+    rho, sine = _bump_tail((z - h) * scale - QUARTER_PI)
+    return rho, -scale * sine
 
 
 @jit
-def _sigma_radial(f, df, gain, d, eps):
-    """``(g, g')`` of ``gain f(|.|_s) n`` at distance ``d`` from the action ``f`` and slope
-    ``df`` at the sigma-distance of ``d``."""
-    w = math.sqrt(1.0 + eps * d * d)
-    return -gain * f / w, -gain * (df * d / (w * w) - f * eps * d / (w * w * w))
-
-
-@jit
-def _barrier_scalar(d, start, p):
-    """``(g, g')`` of the barrier at distance ``d`` [m] for a term starting at ``start`` [m]."""
-    if d >= start or p[C_BAR] <= 0.0:
-        return 0.0, 0.0
-    x0 = start - p[D_CONTACT]
+def _barrier_scalar(d, x0, k, p):
+    """``(g, g')`` of the barrier at distance ``d`` [m] < its start ``d_c + x0``, ``k = c_bar /
+    x0`` (module docstring: ``B = k (x0 - x)^2 / x``, ``B' = k (x - x0)(x + x0) / x^2``)."""
     x = d - p[D_CONTACT]
+    floor = GAP_FLOOR * x0
     slope = 0.0
-    if x > GAP_FLOOR * x0:
-        slope = p[C_BAR] * (x * x - x0 * x0) / (x0 * x * x)
+    if x > floor:
+        inv_x = 1.0 / x
+        slope = k * (x - x0) * (x + x0) * inv_x * inv_x
     else:
-        x = GAP_FLOOR * x0
-    big = p[C_BAR] * (x0 - x) * (x0 - x) / (x0 * x)
-    return big / d, slope / d - big / (d * d)
+        x = floor
+        inv_x = 1.0 / x
+    big = k * (x0 - x) * (x0 - x) * inv_x
+    inv_d = 1.0 / d
+    g = big * inv_d
+    return g, (slope - g) * inv_d
 
 
 @jit
 def target_gain(d, p):
     """``(g, dg)`` of the gamma term at distance ``d`` [m] > 0 from the target."""
-    q = 1.0 + d * d
-    return -p[C_GAMMA] / math.sqrt(q), p[C_GAMMA] * d / (q * math.sqrt(q))
+    inv = 1.0 / math.sqrt(1.0 + d * d)
+    g = -p[C_GAMMA] * inv
+    return g, -g * d * inv * inv
 
 
 @jit
 def obstacle_gain(d, p):
     """``(g, dg, active)`` of the beta term for a sensed obstacle at distance ``d`` [m] > 0."""
-    eps = p[EPS]
-    z = (math.sqrt(1.0 + eps * d * d) - 1.0) / eps
-    gb, dgb = _barrier_scalar(d, p[D_BAR_BETA], p)
+    gb = dgb = 0.0
+    if d < p[D_BAR_BETA] and p[C_BAR] > 0.0:
+        gb, dgb = _barrier_scalar(d, p[X0_BETA], p[K_BETA], p)
+    w = math.sqrt(1.0 + p[EPS] * d * d)
+    z = (w - 1.0) * p[INV_EPS]
     if z >= p[D_BETA]:
         return gb, dgb, gb != 0.0
-    rho, drho = _bump_scalar(z / p[D_BETA], p[H_BETA])
+    rho, drho = 1.0, 0.0
+    if z >= p[Z_PLATEAU_BETA]:
+        rho, sine = _bump_tail((z - p[Z_PLATEAU_BETA]) * p[T_SCALE_BETA] - QUARTER_PI)
+        drho = -p[T_SCALE_BETA] * sine
     y = z - p[D_BETA]
-    q = 1.0 + y * y
-    f = y / math.sqrt(q) - 1.0
-    df = drho / p[D_BETA] * f + rho / (q * math.sqrt(q))
-    g, dg = _sigma_radial(rho * f, df, p[C_BETA], d, eps)
+    inv_q = 1.0 / math.sqrt(1.0 + y * y)
+    f = y * inv_q - 1.0
+    df = drho * f + rho * inv_q * inv_q * inv_q
+    g, dg = _sigma_radial(rho * f, df, p[C_BETA], d, 1.0 / w, p[EPS])
     return g + gb, dg + dgb, True
+
+
+@jit
+def _sigma_radial(f, df, gain, d, inv_w, eps):
+    """``(g, g')`` of ``gain f(|.|_s) n`` at distance ``d`` from the action ``f`` and slope
+    ``df`` at the sigma-distance of ``d``, ``inv_w = 1 / sqrt(1 + eps d^2)``."""
+    g = -gain * f * inv_w
+    return g, -(gain * df + g * eps) * d * inv_w * inv_w
 
 
 @jit
 def neighbour_gain(d, p):
     """``(g, dg)`` of the alpha term for a sensed neighbour at distance ``d`` [m] > 0."""
-    eps = p[EPS]
-    z = (math.sqrt(1.0 + eps * d * d) - 1.0) / eps
+    w = math.sqrt(1.0 + p[EPS] * d * d)
+    z = (w - 1.0) * p[INV_EPS]
     if z > p[R_ALPHA]:
         return 0.0, 0.0
-    rho, drho = _bump_scalar(z / p[R_ALPHA], p[H_ALPHA])
-    a, b = p[A], p[B]
-    y = z - p[D_ALPHA] + p[C]
-    q = 1.0 + y * y
-    f = 0.5 * ((a + b) * y / math.sqrt(q) + (a - b))
-    df = drho / p[R_ALPHA] * f + rho * 0.5 * (a + b) / (q * math.sqrt(q))
-    g, dg = _sigma_radial(rho * f, df, p[C_ALPHA], d, eps)
-    gb, dgb = _barrier_scalar(d, p[D_BAR_ALPHA], p)
-    return g + gb, dg + dgb
+    rho, drho = 1.0, 0.0
+    if z >= p[Z_PLATEAU_ALPHA]:  # the lattice's neighbours (z / r_a >= h_a)
+        rho, sine = _bump_tail((z - p[Z_PLATEAU_ALPHA]) * p[T_SCALE_ALPHA] - QUARTER_PI)
+        drho = -p[T_SCALE_ALPHA] * sine
+    y = z - p[Y_SHIFT]
+    inv_q = 1.0 / math.sqrt(1.0 + y * y)
+    f = p[HALF_SUM] * y * inv_q + p[HALF_DIFF]
+    df = drho * f + rho * p[HALF_SUM] * inv_q * inv_q * inv_q
+    g, dg = _sigma_radial(rho * f, df, p[C_ALPHA], d, 1.0 / w, p[EPS])
+    if d < p[D_BAR_ALPHA] and p[C_BAR] > 0.0:
+        gb, dgb = _barrier_scalar(d, p[X0_ALPHA], p[K_ALPHA], p)
+        return g + gb, dg + dgb
+    return g, dg
 
 
 @dataclass(frozen=True)
@@ -387,10 +429,22 @@ class Olfati2006:
                 f"field.d_contact = {self.d_contact:g} m must be below field.barrier_start * "
                 f"formation.desired_distance = {start:g} m, where the robots' barrier starts"
             )
-        return (d, s(d), s(self.kappa * d), self.a, self.b, c, self.h_alpha, self.h_beta,
-                      eps, self.c_alpha, self.c_beta, self.c_gamma, s(self.d_lim_obstacle),
-                      self.sensing_range, self.c_barrier if barrier else 0.0, self.d_contact,
-                      start, self.d_lim_obstacle)  # fmt: skip
+        r_a, d_b = s(self.kappa * d), s(self.d_lim_obstacle)
+        x0_a, x0_b = start - self.d_contact, self.d_lim_obstacle - self.d_contact
+        c_bar = self.c_barrier if barrier else 0.0
+        return (d, s(d), r_a, self.a, self.b, c, self.h_alpha, self.h_beta, eps, self.c_alpha,
+                self.c_beta, self.c_gamma, d_b, self.sensing_range, c_bar, self.d_contact, start,
+                self.d_lim_obstacle, 1.0 / eps, *_bump_words(self.h_alpha, r_a), s(d) - c,
+                0.5 * (self.a + self.b), 0.5 * (self.a - self.b), *_bump_words(self.h_beta, d_b),
+                x0_a, c_bar / x0_a if barrier else 0.0, x0_b,
+                c_bar / x0_b if barrier else 0.0)  # fmt: skip
+
+
+def _bump_words(h: float, r: float) -> tuple[float, float]:
+    """``rho_h(z / r)``'s words for the compiled kernels: the plateau's end ``h r`` and the scale
+    of the polynomial's argument ``t = (z - h r) T_SCALE - pi/4`` in [-pi/4, pi/4] (t is
+    ``arg / 2 - pi/4`` of eq. 10's ``cos(arg)``)."""
+    return h * r, 0.5 * math.pi / ((1.0 - h) * r)
 
 
 KIND = register(
