@@ -27,6 +27,7 @@ SETTINGS = settings(max_examples=300, deadline=None, derandomize=True, database=
 STRETCH = 1e-13
 RTOL = 1e-13
 
+
 def sigma_inverse(z, eps):
     """The distance ``d`` [m] whose sigma-norm is ``z``."""
     return math.sqrt(((eps * z + 1.0) ** 2 - 1.0) / eps)
@@ -82,9 +83,10 @@ def check_kernels(p, d):
         assert bad.size == 0, (kind, d[bad[0][0]], got[bad[0][0]], want[bad[0][0]])
     active = np.array([olfati.obstacle_gain(x, p)[2] for x in d])
     inside = olfati.sigma_norm(d, p[olfati.EPS]) < p[olfati.D_BETA]
-    assert np.array_equal(active | ~inside, np.ones_like(active))  # every obstacle within d'
+    assert active[inside].all()  # every obstacle within d'
     g = np.array([olfati.target_gain(x, p) for x in d])
-    want = np.c_[-p[olfati.C_GAMMA] / np.sqrt(1 + d * d), p[olfati.C_GAMMA] * d / (1 + d * d) ** 1.5]
+    c = p[olfati.C_GAMMA]
+    want = np.c_[-c / np.sqrt(1 + d * d), c * d / (1 + d * d) ** 1.5]
     np.testing.assert_allclose(g, want, rtol=1e-15, atol=1e-300)
 
 
