@@ -410,7 +410,8 @@ class Olfati2006:
     def pack(self, d_des: float) -> tuple[float, ...]:
         """``p`` indexed by the module's constants (``D_ALPHA``, ...): the
         sigma-norms ``d_a, r_a, d_b`` and ``c`` precomputed, the barrier's gain 0 for the
-        paper's variant.
+        paper's variant; words 18.. are derived ones that only the compiled kernels read
+        (``INV_EPS``, ...).
 
         Raises:
             ConfigError: the barrier's pole ``d_contact`` is not below ``barrier_start * d``.
@@ -444,7 +445,7 @@ def _bump_words(h: float, r: float) -> tuple[float, float]:
     """``rho_h(z / r)``'s words for the compiled kernels: the plateau's end ``h r`` and the scale
     of the polynomial's argument ``t = (z - h r) T_SCALE - pi/4`` in [-pi/4, pi/4] (t is
     ``arg / 2 - pi/4`` of eq. 10's ``cos(arg)``)."""
-    return h * r, 0.5 * math.pi / ((1.0 - h) * r)
+    return h * r, 0.5 * math.pi / ((1.0 - h) * r) if r > 0.0 else math.inf  # r: 0 underflowed
 
 
 KIND = register(
