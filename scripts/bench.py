@@ -108,15 +108,14 @@ def bench_step(quick: bool) -> None:
 def bench_step_wheels(quick: bool) -> None:
     """The compiled full run of the wheeled plant (diff_drive: free joints, wheel hinges, floor
     contacts) against a bare ``mj_step`` of the same wheeled model: N = 3 (the paper's layout,
-    all pairs), 100 and 1000 (6 m sensing range, the lattice rows' spacing); best and worst
-    of 3 runs, and robot-steps per second of the best."""
+    all pairs), 100 and 1000 (6 m sensing range, the lattice rows' spacing); CPU time, best of
+    3 taken in turn (:func:`_paired_us`), and robot-steps per second of the best."""
     from mjswarm.sim.engine import available
-    from mjswarm.studies.run import make_simulation
 
     if not available():
         return
     print("diff_drive (wheels on contacts), compiled full run against a bare mj_step of the same")
-    print("wheeled model; [best, worst] of 3 runs")
+    print("wheeled model; CPU µs per step, best of 3, bare and run taken in turn")
     print(f"{'N':>5} {'bare mj_step [us]':>18} {'numba [us]':>18} {'ratio':>6} "
           f"{'robot-steps/s':>14}")  # fmt: skip
     for n in (3, 100, 1000):
@@ -133,17 +132,9 @@ def bench_step_wheels(quick: bool) -> None:
                 "robots.min_spacing=2.0", "target.position=[0.0, 0.0]", "obstacles=[]",
             ])  # fmt: skip
         model = build_model(scenario)
-        bare = min(_bare_us(model, steps) for _ in range(3))
-        make_simulation(scenario, model=model, backend="numba")  # compile / load once
-        times = []
-        for _ in range(3):
-            sim = make_simulation(scenario, model=model, backend="numba")
-            start = time.perf_counter()
-            sim.run()
-            times.append(1e6 * (time.perf_counter() - start) / steps)
-        best, worst = min(times), max(times)
+        bare, best = _paired_us(scenario, model, "numba", steps, 3)
         rate = n * 1e6 / best
-        print(f"{n:5d} {bare:18.2f} {best:8.2f}..{worst:8.2f} {best / bare:6.2f} {rate:14.3g}")
+        print(f"{n:5d} {bare:18.2f} {best:18.2f} {best / bare:6.2f} {rate:14.3g}")
 
 
 # the range rows' fields: the alpha-lattice before issue 27 (the paper's equations, a = b = 5,

@@ -24,6 +24,7 @@ import hashlib
 import inspect
 import linecache
 import textwrap
+import types
 from collections.abc import Callable
 
 from mjswarm.robot import kinds
@@ -87,7 +88,7 @@ def refresh() -> str:
         for name in ("target_gain", "obstacle_gain", "neighbour_gain"):
             namespace[f"field_{k.code}_{name}"] = k.kernels[name]
     for k in controllers:
-        namespace[f"controller_{k.code}_force"] = k.kernels["force"]
+        namespace[f"controller_{k.code}_force"] = _inlined(k.kernels["force"])
     _execute(text, namespace, "dispatch")
     globals().update(point_gain=namespace["point_gain"], neighbour_gain=namespace[
         "neighbour_gain"], controller_force=namespace["controller_force"])  # fmt: skip
@@ -97,6 +98,16 @@ def refresh() -> str:
     KINDS.update({(k.family, k.name): k.code for k in (*fields, *controllers)})
     SOURCE = text
     return text
+
+
+def _inlined(kernel: Callable) -> Callable:
+    """A copy of ``kernel`` that numba inlines into its caller (the per-robot loop): a kernel
+    that takes the state arrays and an index is a call LLVM keeps otherwise (+7 µs a step of
+    300 robots). The kind's own function stays as it is (marked once, without inlining)."""
+    copy = types.FunctionType(kernel.__code__, kernel.__globals__, kernel.__name__,
+                              kernel.__defaults__, kernel.__closure__)  # fmt: skip
+    copy.__qualname__, copy.__module__ = kernel.__qualname__, kernel.__module__
+    return jit(copy, inline=True)
 
 
 def specialise(name: str, loop: Callable) -> None:

@@ -331,8 +331,9 @@ def step(ud, t, pos, vel, ctrl, perfect=True, imperfect=None):
     size, at_state, at_pending = 2 * s_rows * n, int(ud[OFF_STATE]), int(ud[OFF_PENDING])
     new = t != ud[STATE_TIME]
     if new:  # a loop: numba's slice assignment compiles its error message (4 s of compile)
-        for k in range(size):
-            ud[at_state + k] = ud[at_pending + k]
+        committed, pending = ud[at_state : at_state + size], ud[at_pending : at_pending + size]
+        for k in range(size):  # over views: no negative-index test per word, so LLVM copies
+            committed[k] = pending[k]  # in blocks
         ud[STATE_TIME] = t
     if perfect is not None:
         _forces(ud, t, pos, vel, ctrl, new, None)

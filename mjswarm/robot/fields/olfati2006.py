@@ -278,7 +278,7 @@ def _sigma_radial(f, df, gain, d, inv_w, eps):
     return g, -(gain * df + g * eps) * d * inv_w * inv_w
 
 
-@jit(inline=True)  # into the pair loops: 2-4 % of the step at 1000 robots (docs: compiled kernel)
+@jit
 def neighbour_gain(d, p):
     """``(g, dg)`` of the alpha term for a sensed neighbour at distance ``d`` [m] > 0."""
     w = math.sqrt(1.0 + p[EPS] * d * d)
