@@ -115,9 +115,11 @@ def bench_step_wheels(quick: bool) -> None:
     if not available():
         return
     print("diff_drive (wheels on contacts), compiled full run against a bare mj_step of the same")
-    print("wheeled model; CPU µs per step, best of 3, bare and run taken in turn")
-    print(f"{'N':>5} {'bare mj_step [us]':>18} {'numba [us]':>18} {'ratio':>6} "
-          f"{'robot-steps/s':>14}")  # fmt: skip
+    print("wheeled model; CPU µs per step, best of 3, bare and run taken in turn. The bare step")
+    print("at rest (the robots standing, as built) and in motion (from the run's own states,")
+    print("its commands held, no callbacks): MuJoCo's solver costs more for rolling wheels")
+    print(f"{'N':>5} {'bare, at rest [us]':>18} {'in motion':>10} {'numba [us]':>12} "
+          f"{'ratio':>6} {'moving':>6} {'robot-steps/s':>14}")  # fmt: skip
     for n in (3, 100, 1000):
         steps = {3: 20000, 100: 2000, 1000: 300}[n] // (4 if quick else 1)
         duration = steps * 0.001
@@ -133,8 +135,39 @@ def bench_step_wheels(quick: bool) -> None:
             ])  # fmt: skip
         model = build_model(scenario)
         bare, best = _paired_us(scenario, model, "numba", steps, 3)
+        moving = _bare_moving_us(scenario, model)
         rate = n * 1e6 / best
-        print(f"{n:5d} {bare:18.2f} {best:18.2f} {best / bare:6.2f} {rate:14.3g}")
+        print(f"{n:5d} {bare:18.2f} {moving:10.2f} {best:12.2f} {best / bare:6.2f} "
+              f"{best / moving:6.2f} {rate:14.3g}")  # fmt: skip
+
+
+def _bare_moving_us(scenario, model, *, window: int = 100) -> float:
+    """CPU µs per bare ``mj_step`` (no callbacks) of ``model`` from the states a compiled run
+    of ``scenario`` passes through: the state and commands at the end of every chunk, each
+    stepped ``window`` steps with its commands held."""
+    from mjswarm.studies.run import make_simulation
+
+    sim = make_simulation(scenario, model=model, backend="numba")
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_CTRL
+    size = mujoco.mj_stateSize(model, spec)
+    states = []
+
+    class Snapshots:
+        def on_chunk(self, traj, lo, hi):
+            state = np.empty(size)
+            mujoco.mj_getState(model, sim.data, state, spec)
+            states.append(state)
+
+    sim.chunk_observers.append(Snapshots())
+    sim.run()
+    data = mujoco.MjData(model)
+    total = 0.0
+    for state in states:
+        mujoco.mj_setState(model, data, state, spec)
+        start = time.process_time()
+        mujoco.mj_step(model, data, nstep=window)
+        total += time.process_time() - start
+    return 1e6 * total / (window * max(len(states), 1))
 
 
 # the range rows' fields: the alpha-lattice before issue 27 (the paper's equations, a = b = 5,
