@@ -10,10 +10,12 @@ step:    µs per physics step of a full recorded run (callbacks installed: frict
          Elkilany runs in a perfect and an imperfect world (every feature of docs/robustness.md
          on, sensors updated every step, and every 0.2 s), N = 300 and 1000, and their ratios
          (aim <= 1.2); then the wheeled plant (diff_drive) at N = 3, 100, 1000 against a bare
-         mj_step of the same wheeled model (aim <= 1.5), with robot-steps/s.
+         mj_step of the same wheeled model at rest (aim <= 1.5) and in motion (from the
+         run's own states, its commands held), with robot-steps/s.
 plugin:  a field kind from outside the package (scripts/bench_kinds.py) against the built-in
          kind of the same equations, compiled, N = 3 (all pairs), 300 and 1000 (6 m range).
-compile: cold (empty cache) and warm compile of the C callbacks, each in a new process.
+compile: cold (empty cache) and warm compile of each variant of the C callbacks (point mass,
+         imperfect, wheeled, wheeled imperfect), each in a new process.
 build:   model build (MjSpec add_*) + compile at N = 3, 100, 1000 robots, against parsing and
          compiling the same model's XML (the add-free baseline).
 many:    paper-scenario runs/s: NumPy vs compiled, and compiled worlds on 1 and 2 threads.

@@ -177,7 +177,7 @@ def _callbacks(variant: str):
 def _notice(variant: str) -> None:
     world = variant.replace("_", " ").replace("wheeled imperfect", "wheeled, imperfect")
     print(f"mjswarm: compiling the C callbacks ({world}: first run on this machine, after an "
-          "update or with new kinds, about 15 s; cached afterwards)", file=sys.stderr,
+          "update or with new kinds, about 20 s; cached afterwards)", file=sys.stderr,
           flush=True)  # fmt: skip
 
 
