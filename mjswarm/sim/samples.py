@@ -142,6 +142,10 @@ def read_rows(buf: np.ndarray, n: int, heading: int = 0) -> dict[str, np.ndarray
 def first_diverged(rows: dict[str, np.ndarray]) -> int | None:
     """The first row with a non-finite state, force or reference, or a position or speed beyond
     :data:`DIVERGENCE_LIMIT` (``max |x| <= limit`` is false for NaN and inf)."""
+    if all(np.isfinite(rows[k]).all() for k in ("u", "v_ref")) and all(
+            rows[k].size == 0 or np.abs(rows[k]).max() <= DIVERGENCE_LIMIT
+            for k in ("pos", "vel")):  # fmt: skip
+        return None  # the common case, in whole-chunk reductions (per row: 10x the time)
     size = np.maximum(np.abs(rows["pos"]).max(axis=(1, 2)), np.abs(rows["vel"]).max(axis=(1, 2)))
     ok = size <= DIVERGENCE_LIMIT
     ok &= np.isfinite(rows["u"]).all(axis=(1, 2)) & np.isfinite(rows["v_ref"]).all(axis=(1, 2))
