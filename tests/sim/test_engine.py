@@ -249,6 +249,29 @@ def test_a_non_finite_force_in_the_c_callback_is_reported():
     assert len(err.value.partial) <= 1  # the very first sample already had the NaN force
 
 
+@pytest.mark.parametrize(
+    ("changes", "variant"),
+    [([], "point_mass"), (["sensing.position_noise=0.1"], "imperfect"),
+     (["plant.kind=diff_drive"], "wheeled"),
+     (["plant.kind=diff_drive", "sensing.dropout=0.1"], "wheeled_imperfect")],
+)  # fmt: skip
+def test_each_world_installs_its_own_variant(changes, variant):
+    sim = make_simulation(scenario("elkilany2020", "pid", "duration=0.2", *changes),
+                          backend="numba")  # fmt: skip
+    assert engine.variant_of(sim.data.userdata) == sim.world.variant == variant
+    assert sim.world.callbacks() == engine.pointers(variant)
+
+
+def test_a_world_under_another_variants_callbacks_stops_with_an_error(monkeypatch):
+    """A variant's callbacks leave a world of another variant alone (a status bit): the run
+    stops after its first chunk, its forces never computed."""
+    sim = make_simulation(scenario("elkilany2020", "pid", "duration=1.0"), backend="numba")
+    monkeypatch.setattr(sim.world, "callbacks", lambda: engine.pointers("imperfect"))
+    with pytest.raises(SimulationError, match="other callbacks than this world's variant"):
+        sim.run()
+    assert not sim.data.ctrl.any()
+
+
 def test_mjdata_fields_are_checked_on_every_world():
     s = scenario("elkilany2020", "pid", "duration=0.1")
     d = mujoco.MjData(build_model(s))
