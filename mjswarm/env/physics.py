@@ -238,8 +238,7 @@ class CompiledDrive:
 
     def __init__(self, law: Law, d: mujoco.MjData, n_robots: int, dt: float, mode: str, *,
                  geom_robot: np.ndarray, radius: float, obstacles, obstacle_radii):  # fmt: skip
-        if mode not in MODES:
-            raise ValueError(f"control must be one of {MODES}, got {mode!r}")
+        mode = check_mode(mode, law.plant)
         self.law, self.d, self.n, self.dt, self.mode = law, d, n_robots, dt, mode
         self.source = SOURCES[mode]
         self.geom_robot, self.radius = geom_robot, radius
