@@ -26,7 +26,9 @@ from mjswarm.robot.jit import jit
 
 D_MIN = 1e-9  # [m] coincident points contribute nothing (as mjswarm.robot.fields.common)
 OFF_GRID, BUCKETS, O_BUCKETS, CELL = range(32, 36)  # the grids' header words (onboard's header)
-NO_BLOCK = None  # the imperfect block of a perfect world (default of field_grid(): onboard)
+NO_BLOCK = None  # the imperfect block of a perfect world (the loops' default): compiled, their
+# ``if imp is not None`` branches are pruned before typing, so a perfect world's code holds none
+# of the imperfect world's
 CELL_MARGIN = 1e-6  # cell side = R (1 + margin): pairs at exactly R stay in adjacent cells
 CELL_LIMIT = 2.0**30  # cell coordinates are clamped to +-this (no int64 overflow when hashed)
 OBSTACLE_GRID_MIN = 32  # obstacles sensed through a static grid from this many on

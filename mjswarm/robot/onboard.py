@@ -44,6 +44,7 @@ from mjswarm.robot.grid import (  # noqa: F401 - the grid's names, as before the
     D_MIN,
     HASH_X,
     HASH_Y,
+    NO_BLOCK,
     O_BUCKETS,
     OBSTACLE_GRID_MIN,
     OFF_GRID,
@@ -78,9 +79,6 @@ HEADER = 41
 # taken as they are: no clip) and tracked by the controller; SOURCE_FORCE: the held rows' first
 # two columns are the force [N], through drive() without the controller (v_ref recorded as 0).
 SOURCE_FIELD, SOURCE_VELOCITY, SOURCE_FORCE = 0, 1, 2
-NO_BLOCK = None  # the imperfect block of a perfect world (default of field()): compiled, the
-# loops' ``if imp is not None`` branches are pruned before typing, so a perfect world's code
-# holds none of the imperfect world's
 
 
 def layout(
