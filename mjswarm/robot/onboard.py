@@ -59,6 +59,9 @@ from mjswarm.robot.jit import jit
 
 MAGIC_VALUE = 7170675.0  # "mjs": the header was written by write() and not reset by MuJoCo
 STATUS_NONFINITE = 1  # a force or reference velocity was not finite
+# set by the callbacks around the loop (mjswarm.sim._cfuncs):
+STATUS_OVERFLOW = 2  # a sample did not fit the buffer (never, when the simulation sizes chunks)
+STATUS_VARIANT = 4  # the callbacks in place are another variant's (never, under World.callbacks)
 
 # header words
 MAGIC, STATUS, N, M, FIELD_CODE, CTRL_CODE, DT, STATE_TIME = range(8)

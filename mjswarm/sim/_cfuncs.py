@@ -28,8 +28,6 @@ STRIDE, GEOM1, GEOM2 = _O["contact_stride"], _O["contact_geom1"], _O["contact_ge
 CONTACTS, HEADING = samples.CONTACTS, samples.HEADING
 BUF_ADDR, BUF_ROWS, EVERY, SAMPLE, SIZE = (samples.BUF_ADDR, samples.BUF_ROWS, samples.EVERY,
                                            samples.SAMPLE, samples.SIZE)  # fmt: skip
-STATUS_OVERFLOW = 2  # a sample did not fit the buffer (never, when the simulation sizes chunks)
-STATUS_VARIANT = 4  # the callbacks in place are another variant's (never, under World.callbacks)
 
 
 def _pointer(to):
@@ -78,7 +76,7 @@ def _record(ud, d, t, pos, vel, n):
     buf = carray(_f64(int(ud[BUF_ADDR])), 1 + rows * width)
     row = int(buf[0])
     if row >= rows:
-        ud[onboard.STATUS] = float(int(ud[onboard.STATUS]) | STATUS_OVERFLOW)
+        ud[onboard.STATUS] = float(int(ud[onboard.STATUS]) | onboard.STATUS_OVERFLOW)
         return
     at = 1 + row * width
     buf[at] = t
@@ -118,14 +116,14 @@ def _record(ud, d, t, pos, vel, n):
 def _control(d, perfect, imperfect, point_mass, wheeled):
     """One control call on the world ``d``. The flags are ``True`` or ``None``, constants of
     the variant, one of each pair ``None``: numba prunes the ``None`` one's branches before
-    typing. A world of another variant is left alone, with bit :data:`STATUS_VARIANT` of its
-    status."""
+    typing. A world of another variant is left alone, with bit ``onboard.STATUS_VARIANT`` of
+    its status."""
     ud = _userdata(d)
     if ud.size == 0:
         return
     if (ud[onboard.IMPERFECT] > 0.0) != (imperfect is not None) or (
             ud[onboard.PLANT] > 0.0) != (wheeled is not None):  # fmt: skip
-        ud[onboard.STATUS] = float(int(ud[onboard.STATUS]) | STATUS_VARIANT)
+        ud[onboard.STATUS] = float(int(ud[onboard.STATUS]) | onboard.STATUS_VARIANT)
         return
     n = int(ud[onboard.N])
     ctrl = carray(_f64(_address(d, CTRL)), 2 * n)

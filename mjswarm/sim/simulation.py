@@ -302,11 +302,11 @@ class Simulation:
         why = f"; MuJoCo warned {', '.join(warned)}" if warned else ""
         if status & onboard.STATUS_NONFINITE:
             why += "; the compiled law computed a non-finite force or reference"
-        if status & ~onboard.STATUS_NONFINITE:
-            why += (
-                f"; the compiled callbacks stopped (status {status}: other callbacks than "
-                "this world's variant were installed, or a sample overflowed the buffer)"
-            )
+        if status & onboard.STATUS_VARIANT:
+            why += ("; the compiled callbacks stopped: other callbacks than this world's "
+                    f"variant ({self.world.variant}) were installed")  # fmt: skip
+        if status & onboard.STATUS_OVERFLOW:
+            why += "; a sample overflowed the compiled callbacks' buffer"
         if bad is not None:
             why = f" (non-finite or beyond {DIVERGENCE_LIMIT:g}){why}"
             t, pos, vel, u = (rows[k][bad] for k in ("t", "pos", "vel", "u"))
