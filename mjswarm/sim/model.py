@@ -57,6 +57,18 @@ def floor_half_size(scenario: Scenario) -> float:
     return float(np.max(np.abs(np.asarray(pts)))) + FLOOR_MARGIN
 
 
+def point_mass_spec(plant) -> mujoco.MjSpec:
+    """The point mass's robot fragment (``models/robot.xml``) for ``plant``: its mass [kg],
+    radius [m] (resting on the floor) and force limit [N] on both slide actuators."""
+    robot = mujoco.MjSpec.from_file(model_path("robot.xml"))
+    robot.body("base").mass = plant.mass
+    robot.geom("shell").size[0] = plant.radius
+    robot.body("base").pos[2] = plant.radius
+    for name in ("fx", "fy"):
+        robot.actuator(name).ctrlrange = [-plant.max_force, plant.max_force]
+    return robot
+
+
 def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     """The uncompiled model of ``scenario``: arena + robots + obstacles + target.
 
@@ -73,13 +85,7 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     if is_wheeled(scenario.plant):
         robot = wheeled_model.robot_spec(scenario.plant, model_path("diff_drive.xml"))
     else:
-        robot = mujoco.MjSpec.from_file(model_path("robot.xml"))
-        robot.body("base").mass = scenario.plant.mass
-        robot.geom("shell").size[0] = scenario.plant.radius
-        robot.body("base").pos[2] = scenario.plant.radius
-        lim = scenario.plant.max_force
-        for name in ("fx", "fy"):
-            robot.actuator(name).ctrlrange = [-lim, lim]
+        robot = point_mass_spec(scenario.plant)
     robot_template = Template(robot)
     for i in range(scenario.n_robots):
         made = robot_template.add(arena, world, f"robot{i}/")

@@ -97,20 +97,14 @@ def test_models_found_and_shipped_in_wheel(tmp_path):
 def attach_spec(scenario):
     """The builder before issue 13 (``MjSpec.attach`` per robot), kept here as the reference."""
     from mjswarm import palette
-    from mjswarm.sim.model import KEYFRAME, floor_half_size, userdata_size
+    from mjswarm.sim.model import KEYFRAME, floor_half_size, point_mass_spec, userdata_size
 
     arena = mujoco.MjSpec.from_file(model_path("arena.xml"))
     arena.copy_during_attach = True
     arena.option.timestep = scenario.timestep
     floor = arena.geom("floor")  # the floor grown for large swarms (later than the attach builder)
     floor.size[:2] = max(floor.size[0], floor_half_size(scenario))
-    robot = mujoco.MjSpec.from_file(model_path("robot.xml"))
-    robot.body("base").mass = scenario.plant.mass
-    robot.geom("shell").size[0] = scenario.plant.radius
-    robot.body("base").pos[2] = scenario.plant.radius
-    lim = scenario.plant.max_force
-    for name in ("fx", "fy"):
-        robot.actuator(name).ctrlrange = [-lim, lim]
+    robot = point_mass_spec(scenario.plant)  # the same fragment: attach is what differs
     for i in range(scenario.n_robots):
         arena.attach(robot, frame=arena.worldbody.add_frame(), prefix=f"robot{i}/")
         arena.geom(f"robot{i}/shell").rgba = palette.rgba(palette.robot_rgb(i))
