@@ -10,8 +10,8 @@ step:    µs per physics step of a full recorded run (callbacks installed: frict
          Elkilany runs in a perfect and an imperfect world (every feature of docs/robustness.md
          on, sensors updated every step, and every 0.2 s), N = 300 and 1000, and their ratios
          (aim <= 1.2); then the wheeled plant (diff_drive) at N = 3, 100, 1000 against a bare
-         mj_step of the same wheeled model at rest (aim <= 1.5) and in motion (from the
-         run's own states, its commands held), with robot-steps/s.
+         mj_step of the same wheeled model at rest (aim <= 1.5) and replaying the run's own
+         commands (mujoco.rollout, no callbacks), with robot-steps/s.
 plugin:  a field kind from outside the package (scripts/bench_kinds.py) against the built-in
          kind of the same equations, compiled, N = 3 (all pairs), 300 and 1000 (6 m range).
 compile: cold (empty cache) and warm compile of each variant of the C callbacks (point mass,
@@ -111,17 +111,19 @@ def bench_step_wheels(quick: bool) -> None:
     """The compiled full run of the wheeled plant (diff_drive: free joints, wheel hinges, floor
     contacts) against a bare ``mj_step`` of the same wheeled model: N = 3 (the paper's layout,
     all pairs), 100 and 1000 (6 m sensing range, the lattice rows' spacing); CPU time, best of
-    3 taken in turn (:func:`_paired_us`), and robot-steps per second of the best."""
+    3 taken in turn (:func:`_paired_us`), and robot-steps per second of the best. The bare
+    step at rest, and replayed: the run's own commands, step by step, with no callbacks."""
     from mjswarm.sim.engine import available
 
     if not available():
         return
     print("diff_drive (wheels on contacts), compiled full run against a bare mj_step of the same")
     print("wheeled model; CPU µs per step, best of 3, bare and run taken in turn. The bare step")
-    print("at rest (the robots standing, as built) and in motion (from the run's own states,")
-    print("its commands held, no callbacks): MuJoCo's solver costs more for rolling wheels")
-    print(f"{'N':>5} {'bare, at rest [us]':>18} {'in motion':>10} {'numba [us]':>12} "
-          f"{'ratio':>6} {'moving':>6} {'robot-steps/s':>14}")  # fmt: skip
+    print("at rest (the robots standing, as built, no torque) and replayed (the run's own wheel")
+    print("torques of every step, stepped in C by mujoco.rollout, no callbacks): MuJoCo's solver")
+    print("costs more for driven, rolling wheels than for standing ones")
+    print(f"{'N':>5} {'bare, at rest [us]':>18} {'replayed':>9} {'numba [us]':>12} "
+          f"{'ratio':>6} {'replayed':>8} {'robot-steps/s':>14}")  # fmt: skip
     for n in (3, 100, 1000):
         steps = {3: 20000, 100: 2000, 1000: 300}[n] // (4 if quick else 1)
         duration = steps * 0.001
@@ -137,39 +139,39 @@ def bench_step_wheels(quick: bool) -> None:
             ])  # fmt: skip
         model = build_model(scenario)
         bare, best = _paired_us(scenario, model, "numba", steps, 3)
-        moving = _bare_moving_us(scenario, model)
+        replayed = _bare_replayed_us(scenario, model, steps)
         rate = n * 1e6 / best
-        print(f"{n:5d} {bare:18.2f} {moving:10.2f} {best:12.2f} {best / bare:6.2f} "
-              f"{best / moving:6.2f} {rate:14.3g}")  # fmt: skip
+        print(f"{n:5d} {bare:18.2f} {replayed:9.2f} {best:12.2f} {best / bare:6.2f} "
+              f"{best / replayed:8.2f} {rate:14.3g}")  # fmt: skip
 
 
-def _bare_moving_us(scenario, model, *, window: int = 100) -> float:
-    """CPU µs per bare ``mj_step`` (no callbacks) of ``model`` from the states a compiled run
-    of ``scenario`` passes through: the state and commands at the end of every chunk, each
-    stepped ``window`` steps with its commands held."""
+def _bare_replayed_us(scenario, model, steps: int, *, trials: int = 3) -> float:
+    """CPU µs per bare ``mj_step`` (no callbacks) of ``model`` replaying the commands
+    (``ctrl``) of every step of a compiled run of ``scenario`` from its initial state, stepped
+    in C by ``mujoco.rollout`` (one thread); best of ``trials``. The chassis drag (the passive
+    callback) is not applied, so the replayed states drift slowly from the run's."""
+    from mujoco import rollout
+
+    from mjswarm.sim.callbacks import installed_callbacks
     from mjswarm.studies.run import make_simulation
 
     sim = make_simulation(scenario, model=model, backend="numba")
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_CTRL
-    size = mujoco.mj_stateSize(model, spec)
-    states = []
-
-    class Snapshots:
-        def on_chunk(self, traj, lo, hi):
-            state = np.empty(size)
-            mujoco.mj_getState(model, sim.data, state, spec)
-            states.append(state)
-
-    sim.chunk_observers.append(Snapshots())
-    sim.run()
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    start = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, sim.data, start, spec)
+    controls = np.empty((steps, model.nu))
+    with installed_callbacks(*sim.world.callbacks(), shared=True):
+        for k in range(steps):  # the run's commands, one step at a time
+            mujoco.mj_step(model, sim.data)
+            controls[k] = sim.data.ctrl
     data = mujoco.MjData(model)
-    total = 0.0
-    for state in states:
-        mujoco.mj_setState(model, data, state, spec)
-        start = time.process_time()
-        mujoco.mj_step(model, data, nstep=window)
-        total += time.process_time() - start
-    return 1e6 * total / (window * max(len(states), 1))
+    state = np.empty((1, steps, mujoco.mj_stateSize(model, spec)))
+    best = np.inf
+    for _ in range(trials):
+        begin = time.process_time()
+        rollout.rollout(model, data, start[None], controls[None], state=state)
+        best = min(best, 1e6 * (time.process_time() - begin) / steps)
+    return best
 
 
 # the range rows' fields: the alpha-lattice before issue 27 (the paper's equations, a = b = 5,
