@@ -79,18 +79,6 @@ def heading_of(qw, qx, qy, qz):
 
 
 @jit
-def heading_vector(qw, qx, qy, qz):
-    """``(cos th, sin th)`` of a unit quaternion's yaw ``th`` without the angle (the NumPy
-    reference's ``diff_drive.heading_vector``, same rounding): one square root in place of
-    ``atan2``, ``cos`` and ``sin``, twice per robot and step."""
-    a, b = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qw * qz + qx * qy)
-    h = math.sqrt(a * a + b * b)
-    if h == 0.0:  # standing on end: atan2(0, 0) = 0
-        return 1.0, 0.0
-    return a / h, b / h
-
-
-@jit
 def motor(tau, speed, tau_max, speed_max):
     """One wheel's torque [N m] within its limit and its speed taper (``motor_limit``)."""
     tau = min(max(tau, -tau_max), tau_max)
@@ -117,8 +105,8 @@ def sense(ud, qpos, qvel):
     ahead = p[L]
     for i in range(n):
         q, v = NQ * i, NV * i
-        c, s = heading_vector(qpos[q + 3], qpos[q + 4], qpos[q + 5], qpos[q + 6])
-        om = qvel[v + 5]
+        th = heading_of(qpos[q + 3], qpos[q + 4], qpos[q + 5], qpos[q + 6])
+        c, s, om = math.cos(th), math.sin(th), qvel[v + 5]
         centre[i, 0], centre[i, 1] = qpos[q], qpos[q + 1]
         cvel[i, 0], cvel[i, 1] = qvel[v], qvel[v + 1]
         point[i, 0], point[i, 1] = qpos[q] + ahead * c, qpos[q + 1] + ahead * s
@@ -136,8 +124,8 @@ def torques(ud, qpos, qvel, ctrl):
     ahead, dt = p[L], ud[onboard.DT]
     for i in range(n):
         q, v = NQ * i, NV * i
-        c, s = heading_vector(qpos[q + 3], qpos[q + 4], qpos[q + 5], qpos[q + 6])
-        om = qvel[v + 5]
+        th = heading_of(qpos[q + 3], qpos[q + 4], qpos[q + 5], qpos[q + 6])
+        c, s, om = math.cos(th), math.sin(th), qvel[v + 5]
         ux, uy = force[i, 0], force[i, 1]
         fwd = c * qvel[v] + s * qvel[v + 1]
         a_f = (c * ux + s * uy) / p[MASS] + ahead * om * om

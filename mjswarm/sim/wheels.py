@@ -48,11 +48,10 @@ def loop(law, p, source: int, rows, state, t: float, s, dt: float):
                 ref = dd.unicycle_to_wheels(ref[:, 0], ref[:, 1], p[dd.R], p[dd.B])
             tau = dd.wheel_speed_loop(ref, s["wheels"], p)
             return tau, tau, state, np.zeros((n, 2))
-        e = s["e"]
-        point, pvel = dd.point_ahead(s["centre"], s["vel"], e, s["omega"], p[dd.L])
+        point, pvel = dd.point_ahead(s["centre"], s["vel"], s["heading"], s["omega"], p[dd.L])
         u, pending, v_ref = law.control(state, t, point, pvel, dt)
-        fwd = e[:, 0] * s["vel"][:, 0] + e[:, 1] * s["vel"][:, 1]
-        tau = dd.wheel_torques(u, e, fwd, s["omega"], s["wheels"], dt, p)
+        fwd = np.cos(s["heading"]) * s["vel"][:, 0] + np.sin(s["heading"]) * s["vel"][:, 1]
+        tau = dd.wheel_torques(u, s["heading"], fwd, s["omega"], s["wheels"], dt, p)
     return tau, u, pending, v_ref
 
 

@@ -41,7 +41,7 @@ def test_si_to_uni_and_the_wheels_invert_the_point_ahead():
     heading, omega = rng.uniform(-math.pi, math.pi, n), rng.normal(size=n)
     v = rng.normal(size=n)
     e = np.stack([np.cos(heading), np.sin(heading)], 1)
-    _, pvel = dd.point_ahead(np.zeros((n, 2)), v[:, None] * e, e, omega, ahead)
+    _, pvel = dd.point_ahead(np.zeros((n, 2)), v[:, None] * e, heading, omega, ahead)
     v2, w2 = dd.si_to_uni(pvel, heading, ahead)
     np.testing.assert_allclose(v2, v, atol=1e-12)
     np.testing.assert_allclose(w2, omega, atol=1e-12)
@@ -70,12 +70,12 @@ def test_the_wheel_torques_give_the_point_ahead_the_commanded_acceleration():
     n = 9
     u, heading = rng.normal(scale=5.0, size=(n, 2)), rng.uniform(-3, 3, n)
     v, omega = rng.normal(size=n), rng.normal(size=n)
-    e = np.stack([np.cos(heading), np.sin(heading)], 1)
-    tau = dd.wheel_torques(u, e, v, omega, np.zeros((n, 2)), 1e-3, p)
+    tau = dd.wheel_torques(u, heading, v, omega, np.zeros((n, 2)), 1e-3, p)
     r, b, ahead = plant.wheel_radius, plant.axle, plant.projection
     big_m, big_j = plant.effective_inertia()
     dv = (tau[:, 0] + tau[:, 1]) / r / big_m
     dw = (tau[:, 1] - tau[:, 0]) * b / (2 * r) / big_j
+    e = np.stack([np.cos(heading), np.sin(heading)], 1)
     e_n = np.stack([-e[:, 1], e[:, 0]], 1)
     acc = (dv - ahead * omega**2)[:, None] * e + (v * omega + ahead * dw)[:, None] * e_n
     np.testing.assert_allclose(acc, u / plant.mass, rtol=1e-12, atol=1e-12)
@@ -94,23 +94,3 @@ def test_the_epuck_preset_has_the_published_numbers():
     assert (e.mass, e.radius, e.axle, e.wheel_radius, e.max_wheel_speed) == (
         0.4, 0.035, 0.053, 0.0205, 6.28)  # fmt: skip
     assert e.top_speed == pytest.approx(0.12874)
-
-
-def test_the_heading_vector_is_the_yaws_cosine_and_sine_on_both_backends():
-    """The unit heading without the angle (one square root) against cos and sin of the yaw's
-    atan2, for tilted and upright quaternions; the compiled scalar rounds as NumPy does."""
-    from mjswarm.robot import wheels
-
-    rng = np.random.default_rng(3)
-    q = rng.normal(size=(500, 4))
-    q[:100, 1:3] *= 1e-3  # nearly upright, as a rolling chassis
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    e = dd.heading_vector(w, x, y, z)
-    np.testing.assert_allclose(e, np.stack([np.cos(yaw), np.sin(yaw)], 1), rtol=0, atol=1e-15)
-    scalar = np.array([wheels.heading_vector(*row) for row in q])
-    np.testing.assert_array_equal(scalar, e)
-    on_end = np.array([0.5, -0.5, 0.5, 0.5])  # the chassis on end: both atan2 arguments 0
-    assert wheels.heading_vector(*on_end) == (1.0, 0.0)
-    np.testing.assert_array_equal(dd.heading_vector(*on_end[:, None]), [[1.0, 0.0]])

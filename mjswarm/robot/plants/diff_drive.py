@@ -131,26 +131,12 @@ def state(qpos: np.ndarray, qvel: np.ndarray, n: int) -> dict[str, np.ndarray]:
     w, x, y, z = q[:, 3], q[:, 4], q[:, 5], q[:, 6]
     heading = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return {"centre": q[:, :2].copy(), "vel": v[:, :2].copy(), "heading": heading,
-            "e": heading_vector(w, x, y, z), "omega": v[:, 5].copy(),
-            "wheels": v[:, 6:8].copy()}  # fmt: skip
+            "omega": v[:, 5].copy(), "wheels": v[:, 6:8].copy()}  # fmt: skip
 
 
-def heading_vector(w, x, y, z):
-    """The unit heading ``e = (cos th, sin th)`` (N, 2) of unit quaternions ``(w, x, y, z)``
-    (N,) each, without the angle: the yaw's ``atan2`` arguments divided by their norm (``(1,
-    0)`` for a chassis standing on end). It is what the compiled loop computes (one square root
-    in place of ``atan2``, ``cos`` and ``sin``), with the same rounding."""
-    a, b = 1 - 2 * (y * y + z * z), 2 * (w * z + x * y)
-    h = np.sqrt(a * a + b * b)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        e = np.stack([a / h, b / h], axis=1)
-    e[h == 0.0] = (1.0, 0.0)
-    return e
-
-
-def point_ahead(centre, vel, e, omega, ahead):
-    """The point ``l`` [m] ahead, ``p = c + l e``, and its velocity ``c' + l w e_n`` (N, 2), for
-    the unit headings ``e`` (N, 2) (:func:`heading_vector`)."""
+def point_ahead(centre, vel, heading, omega, ahead):
+    """The point ``l`` [m] ahead, ``p = c + l e``, and its velocity ``c' + l w e_n`` (N, 2)."""
+    e = np.stack([np.cos(heading), np.sin(heading)], axis=1)
     e_n = np.stack([-e[:, 1], e[:, 0]], axis=1)
     return centre + ahead * e, vel + (ahead * omega)[:, None] * e_n
 
@@ -177,16 +163,16 @@ def motor_limit(tau, speed, tau_max, speed_max):
     return np.where(tau * speed > 0.0, np.clip(tau, -room, room), tau)
 
 
-def wheel_torques(u, e, v, omega, wheels, dt, p):
+def wheel_torques(u, heading, v, omega, wheels, dt, p):
     """The wheel torques (N, 2) [N m] that give the point ahead the acceleration ``u / m`` for a
     force ``u`` (N, 2) [N] (module docstring), motor-limited.
 
     Args:
-        u: the drive's force at the point ahead (N, 2) [N]; e: unit headings (N, 2); v: forward
+        u: the drive's force at the point ahead (N, 2) [N]; heading (N,) [rad]; v: forward
             speed (N,) [m/s]; omega: turn rate (N,) [rad/s]; wheels: wheel speeds (N, 2)
             [rad/s]; dt: physics step [s]; p: :meth:`DiffDrive.wheel_words`.
     """
-    c, s = e[:, 0], e[:, 1]
+    c, s = np.cos(heading), np.sin(heading)
     ahead = p[L]
     a_f = (c * u[:, 0] + s * u[:, 1]) / p[MASS] + ahead * omega * omega
     a_t = ((-s * u[:, 0] + c * u[:, 1]) / p[MASS] - v * omega) / ahead
