@@ -4,8 +4,11 @@ world's memory: what MuJoCo's C callbacks run instead of the point mass's when t
 equations: :mod:`mjswarm.robot.plants.diff_drive`).
 
 The block: the plant's words (``DiffDrive.wheel_words``), then (N, 2) arrays of the chassis
-centres [m], their velocities [m/s], the points ahead [m], their velocities [m/s] and the
-drive's forces at the points [N]. The field and the controller run unchanged through
+centres [m], their velocities [m/s], the points ahead [m], their velocities [m/s], the
+drive's forces at the points [N], the headings' unit vectors ``(cos th, sin th)`` and the
+headings ``th`` [rad] (second column unused): :func:`sense` computes each robot's heading
+once per call, and :func:`torques` and the recording read it (one ``atan2``, ``cos`` and
+``sin`` per robot and step, not three). The field and the controller run unchanged through
 :func:`mjswarm.robot.onboard.step` on the points ahead; the held sources :data:`SOURCE_WHEELS`
 (rows: left and right wheel speeds [rad/s]) and :data:`SOURCE_UNICYCLE` (rows: ``v`` [m/s],
 ``w`` [rad/s]) drive the wheel speed loop instead. One control call (``sim/_cfuncs.py``):
@@ -40,7 +43,7 @@ from mjswarm.robot.plants.diff_drive import (  # noqa: F401 - NQ, NV: the callba
 )
 
 SOURCE_WHEELS, SOURCE_UNICYCLE = 3, 4  # after onboard's SOURCE_FIELD, _VELOCITY, _FORCE
-ARRAYS = 5  # centre, centre velocity, point, point velocity, force: (N, 2) each
+ARRAYS = 7  # centre, centre velocity, point, point velocity, force, (cos, sin), heading: (N, 2)
 
 
 class Block:
@@ -61,7 +64,8 @@ class Block:
 
 @jit
 def arrays(ud, n):
-    """The block's parameters and its (N, 2) arrays: ``p, centre, cvel, point, pvel, force``."""
+    """The block's parameters and its (N, 2) arrays: ``p, centre, cvel, point, pvel, force,
+    unit, yaw`` (the headings' unit vectors and the headings in column 0)."""
     w = int(ud[onboard.PLANT])
     at, k = w + WORDS, 2 * n
     centre = ud[at : at + k].reshape((n, 2))
@@ -69,7 +73,9 @@ def arrays(ud, n):
     point = ud[at + 2 * k : at + 3 * k].reshape((n, 2))
     pvel = ud[at + 3 * k : at + 4 * k].reshape((n, 2))
     force = ud[at + 4 * k : at + 5 * k].reshape((n, 2))
-    return ud[w : w + WORDS], centre, cvel, point, pvel, force
+    unit = ud[at + 5 * k : at + 6 * k].reshape((n, 2))
+    yaw = ud[at + 6 * k : at + 7 * k].reshape((n, 2))
+    return ud[w : w + WORDS], centre, cvel, point, pvel, force, unit, yaw
 
 
 @jit
@@ -91,22 +97,24 @@ def motor(tau, speed, tau_max, speed_max):
 @jit
 def array_at(ud, n, k):
     """Where the block's ``k``-th (N, 2) array starts in ``ud`` (0: the centres, 1: their
-    velocities, 2: the points ahead, 3: their velocities, 4: the forces)."""
+    velocities, 2: the points ahead, 3: their velocities, 4: the forces, 5: the headings' unit
+    vectors, 6: the headings)."""
     return int(ud[onboard.PLANT]) + WORDS + 2 * n * k
 
 
 @jit
 def sense(ud, qpos, qvel):
-    """The chassis centres, their velocities, the points ahead and their velocities from the
-    state (``qpos`` (9N,), ``qvel`` (8N,)) into the block; returns the held source (>=
-    :data:`SOURCE_WHEELS`: the wheel speed loop, :func:`held`) or 0."""
+    """The chassis centres, their velocities, the points ahead, their velocities and the
+    headings from the state (``qpos`` (9N,), ``qvel`` (8N,)) into the block; returns the held
+    source (>= :data:`SOURCE_WHEELS`: the wheel speed loop, :func:`held`) or 0."""
     n = int(ud[onboard.N])
-    p, centre, cvel, point, pvel, _ = arrays(ud, n)
+    p, centre, cvel, point, pvel, _, unit, yaw = arrays(ud, n)
     ahead = p[L]
     for i in range(n):
         q, v = NQ * i, NV * i
         th = heading_of(qpos[q + 3], qpos[q + 4], qpos[q + 5], qpos[q + 6])
         c, s, om = math.cos(th), math.sin(th), qvel[v + 5]
+        unit[i, 0], unit[i, 1], yaw[i, 0] = c, s, th
         centre[i, 0], centre[i, 1] = qpos[q], qpos[q + 1]
         cvel[i, 0], cvel[i, 1] = qvel[v], qvel[v + 1]
         point[i, 0], point[i, 1] = qpos[q] + ahead * c, qpos[q + 1] + ahead * s
@@ -116,16 +124,16 @@ def sense(ud, qpos, qvel):
 
 
 @jit
-def torques(ud, qpos, qvel, ctrl):
+def torques(ud, qvel, ctrl):
     """The wheel torques [N m] into ``ctrl`` (2N,) that give each point ahead the acceleration
-    of the block's force (after :func:`mjswarm.robot.onboard.step` on the points ahead)."""
+    of the block's force (after :func:`mjswarm.robot.onboard.step` on the points ahead), with
+    the headings :func:`sense` found in this call."""
     n = int(ud[onboard.N])
-    p, _, _, _, _, force = arrays(ud, n)
+    p, _, _, _, _, force, unit, _ = arrays(ud, n)
     ahead, dt = p[L], ud[onboard.DT]
     for i in range(n):
-        q, v = NQ * i, NV * i
-        th = heading_of(qpos[q + 3], qpos[q + 4], qpos[q + 5], qpos[q + 6])
-        c, s, om = math.cos(th), math.sin(th), qvel[v + 5]
+        v = NV * i
+        c, s, om = unit[i, 0], unit[i, 1], qvel[v + 5]
         ux, uy = force[i, 0], force[i, 1]
         fwd = c * qvel[v] + s * qvel[v + 1]
         a_f = (c * ux + s * uy) / p[MASS] + ahead * om * om

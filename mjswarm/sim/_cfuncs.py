@@ -103,12 +103,11 @@ def _record(ud, d, t, pos, vel, n):
             buf[at + 2 + 2 * kept] = g2
         kept += 1
     buf[at] = kept
-    if headings:
-        qpos = carray(_f64(_address(d, QPOS)), wheels.NQ * n)
+    if headings:  # what wheels.sense found in this call
+        yaw = wheels.array_at(ud, n, 6)
         at += 1 + 2 * CONTACTS
         for i in range(n):
-            q = wheels.NQ * i
-            buf[at + i] = wheels.heading_of(qpos[q + 3], qpos[q + 4], qpos[q + 5], qpos[q + 6])
+            buf[at + i] = ud[yaw + 2 * i]
     buf[0] = row + 1
 
 
@@ -144,7 +143,7 @@ def _control(d, perfect, imperfect, point_mass, wheeled):
             vel = carray(_f64(base + 8 * wheels.array_at(ud, n, 3)), (n, 2))
             out = carray(_f64(base + 8 * wheels.array_at(ud, n, 4)), 2 * n)
             new = onboard.step(ud, t, pos, vel, out, perfect, imperfect)
-            wheels.torques(ud, qpos, qvel, ctrl)
+            wheels.torques(ud, qvel, ctrl)
         pos = carray(_f64(base + 8 * wheels.array_at(ud, n, 0)), (n, 2))  # chassis centres
         vel = carray(_f64(base + 8 * wheels.array_at(ud, n, 1)), (n, 2))
     if new:

@@ -82,8 +82,10 @@ def check_kernels(p, d):
         bad = np.argwhere(abs(got - want) > tol)
         assert bad.size == 0, (kind, d[bad[0][0]], got[bad[0][0]], want[bad[0][0]])
     active = np.array([olfati.obstacle_gain(x, p)[2] for x in d])
-    inside = olfati.sigma_norm(d, p[olfati.EPS]) < p[olfati.D_BETA]
-    assert active[inside].all()  # every obstacle within d'
+    # every obstacle within d' (where the term vanishes), but for those within the kernels'
+    # own rounding of z (STRETCH) of it: 1 ulp below d' the kernel may round z up to d'
+    inside = olfati.sigma_norm(d * (1 + STRETCH), p[olfati.EPS]) < p[olfati.D_BETA]
+    assert active[inside].all()
     g = np.array([olfati.target_gain(x, p) for x in d])
     c = p[olfati.C_GAMMA]
     want = np.c_[-c / np.sqrt(1 + d * d), c * d / (1 + d * d) ** 1.5]
