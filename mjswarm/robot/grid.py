@@ -10,6 +10,8 @@ Rebuilt on every call (O(N + H)); then robot ``i`` walks the buckets of its 3 x 
 takes only ``j > i`` whose *own* cell is the visited one (two cells may share a bucket: each
 ``j`` is still counted once), so every pair within range is evaluated once with its symmetric
 gain and added to both robots, as in the all-pairs loop: O(N k) for k robots in the 3 x 3 cells.
+An imperfect world lists each robot's neighbours in range first (its ``near`` words, N) and adds
+their terms after: the same pairs in the same order (:func:`pairs_grid`).
 Obstacles are sensed through a static grid of the same cells built once by :func:`write` when
 there are at least :data:`OBSTACLE_GRID_MIN` of them, by a plain loop with the range test
 otherwise. With an infinite range the all-pairs loop :func:`field` runs as before (same code,
@@ -26,6 +28,7 @@ from mjswarm.robot.jit import jit
 
 D_MIN = 1e-9  # [m] coincident points contribute nothing (as mjswarm.robot.fields.common)
 OFF_GRID, BUCKETS, O_BUCKETS, CELL = range(32, 36)  # the grids' header words (onboard's header)
+M_WORD = 3  # onboard's header word M: the number of obstacles
 NO_BLOCK = None  # the imperfect block of a perfect world (the loops' default): compiled, their
 # ``if imp is not None`` branches are pruned before typing, so a perfect world's code holds none
 # of the imperfect world's
@@ -159,35 +162,60 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
 @jit  # one copy per kind: dispatch.specialise
 def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
     """Add every sensed pair's terms to ``out`` (N, 4) through the robots' grid that
-    :func:`field_grid` has just built (its pair walk)."""
+    :func:`field_grid` has just built (its pair walk). An imperfect world (``imp``) lists
+    robot ``i``'s neighbours ``j > i`` within range first, without a branch on the range
+    test, then adds their terms in the list's order: the same pairs in the same order, but
+    sensing noise changes the tests' outcomes from step to step, which a branch predictor
+    cannot learn (the walk that tests each pair cost twice as much under 0.1 m of noise)."""
     n = pos.shape[0]
     at, n_buckets = int(ud[OFF_GRID]), int(ud[BUCKETS])
     head = ud[at : at + n_buckets]
     next_ = ud[at + n_buckets : at + n_buckets + n]
     cells = ud[at + n_buckets + n : at + n_buckets + 3 * n].reshape((n, 2))
+    o_buckets = int(ud[O_BUCKETS])  # the obstacles' grid (if any) lies before the list
+    near_at = at + n_buckets + 3 * n + (o_buckets + 3 * int(ud[M_WORD]) if o_buckets > 0 else 0)
+    near = ud[near_at : near_at + n]
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
         v0, v1, w0, w1 = out[i, 0], out[i, 1], out[i, 2], out[i, 3]
         cx, cy = int(cells[i, 0]), int(cells[i, 1])
+        count = 0
         for ax in range(cx - 1, cx + 2):
             for ay in range(cy - 1, cy + 2):
                 j = int(head[bucket_of(ax, ay, n_buckets)])
                 while j > i:  # a bucket lists decreasing indices: only j > i are left
-                    if cells[j, 0] == ax and cells[j, 1] == ay:
+                    if imp is not None:  # listed if in range (NaN: not)
                         rx, ry = px - pos[j, 0], py - pos[j, 1]
                         d = math.sqrt(rx * rx + ry * ry)
-                        f = 1.0
-                        if imp is not None and d > D_MIN and d <= sensing:
-                            f = impaired.link(imp, i, j)  # 0: a lost link
-                        if d > D_MIN and d <= sensing and f > 0.0:
+                        near[count] = j
+                        count += (cells[j, 0] == ax) & (cells[j, 1] == ay) & (d > D_MIN) & (
+                            d <= sensing)  # fmt: skip
+                    elif cells[j, 0] == ax and cells[j, 1] == ay:
+                        rx, ry = px - pos[j, 0], py - pos[j, 1]
+                        d = math.sqrt(rx * rx + ry * ry)
+                        if d > D_MIN and d <= sensing:
                             qx, qy = vx - vel[j, 0], vy - vel[j, 1]
-                            a0, a1, b0, b1 = _pair_terms(code, f * rx, f * ry, qx, qy, f * d, p)
+                            a0, a1, b0, b1 = _pair_terms(code, rx, ry, qx, qy, d, p)
                             v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
                             out[j, 0] -= a0
                             out[j, 1] -= a1
                             out[j, 2] -= b0
                             out[j, 3] -= b1
                     j = int(next_[j])
+        if imp is not None:  # an imperfect world's list
+            for k in range(count):
+                j = int(near[k])
+                rx, ry = px - pos[j, 0], py - pos[j, 1]
+                f = impaired.link(imp, i, j)  # 0: a lost link
+                if f > 0.0:
+                    d = math.sqrt(rx * rx + ry * ry)
+                    qx, qy = vx - vel[j, 0], vy - vel[j, 1]
+                    a0, a1, b0, b1 = _pair_terms(code, f * rx, f * ry, qx, qy, f * d, p)
+                    v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
+                    out[j, 0] -= a0
+                    out[j, 1] -= a1
+                    out[j, 2] -= b0
+                    out[j, 3] -= b1
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v0, v1, w0, w1
 
 
