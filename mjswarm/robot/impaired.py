@@ -176,9 +176,27 @@ def actuate(imp, i, t, ux, uy):
     """The force robot ``i``'s drive applies for the command ``(ux, uy)`` [N] at time ``t``:
     ``f (u + b)`` per axis (ARGoS's actuator model), a failed motor's 0 (``stop``,
     ``vanish``) or a wandering robot's random drive at full force."""
+    return actuate_at(imp, drive_words(imp, t), i, ux, uy)
+
+
+@jit
+def drive_words(imp, t):
+    """The words of :func:`actuate_at` at time ``t`` [s], the same for every robot of a call:
+    ``(step, bias offset, fault offset, n, the factor's noise.prefix)``."""
     n = int(imp[N_ROBOTS])
     _, _, bias_at, fault_at, _ = offsets(n, int(imp[SLOTS]))
     k = step_of(t, imp[DT])
+    pre = noise.u64(0)
+    if imp[FACTOR] > 0.0:
+        fresh = imp[K] == k and imp[FILLED] == 2.0  # sense() set this step's word
+        pre = _load(imp, PRE_FACTOR) if fresh else noise.prefix(key(imp), noise.FACTOR, k)
+    return k, bias_at, fault_at, n, pre
+
+
+@jit
+def actuate_at(imp, words, i, ux, uy):
+    """:func:`actuate` with the call's :func:`drive_words`."""
+    k, bias_at, fault_at, n, pre = words
     mode = imp[fault_at + n + i]
     if mode != NONE and k >= imp[fault_at + i]:
         if mode == STOP or mode == VANISH:
@@ -189,8 +207,6 @@ def actuate(imp, i, t, ux, uy):
             uy = imp[MAX_FORCE] * math.sin(2.0 * math.pi * turn)
     ux, uy = ux + imp[bias_at + 2 * i], uy + imp[bias_at + 2 * i + 1]
     if imp[FACTOR] > 0.0:
-        fresh = imp[K] == k and imp[FILLED] == 2.0  # sense() set this step's word
-        pre = _load(imp, PRE_FACTOR) if fresh else noise.prefix(key(imp), noise.FACTOR, k)
         fx, fy = noise.normals_at(pre, i)
         ux, uy = ux * (1.0 + imp[FACTOR] * fx), uy * (1.0 + imp[FACTOR] * fy)
     return ux, uy

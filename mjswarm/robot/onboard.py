@@ -379,6 +379,8 @@ def _forces(ud, t, pos, vel, ctrl, new, imp):
     else:
         field_grid(f_code, spos, svel, tx, ty, obstacles, m, sensing, fp, refs, ud, imp, shapes)
     bad = False
+    if imp is not None:  # the drive's words of this call
+        words = impaired.drive_words(imp, t)
     for i in range(n):
         rx, ry, dx, dy = refs[i, 0], refs[i, 1], refs[i, 2], refs[i, 3]
         if source == SOURCE_FIELD:
@@ -390,7 +392,7 @@ def _forces(ud, t, pos, vel, ctrl, new, imp):
             ux, uy = dispatch.controller_force(c_code, vx, vy, rx, ry, dx, dy, state, pending,
                                                i, dt, cp)  # fmt: skip
         if imp is not None:  # the drive's bias and factor, and failed motors
-            ux, uy = impaired.actuate(imp, i, t, ux, uy)
+            ux, uy = impaired.actuate_at(imp, words, i, ux, uy)
         ux, uy = drive(ux, uy, vx, vy, friction, mass, dt, max_force, max_speed, limit)
         bad = bad or not (math.isfinite(ux) and math.isfinite(uy) and math.isfinite(rx)
                           and math.isfinite(ry))  # fmt: skip
