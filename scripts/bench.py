@@ -6,8 +6,8 @@ step:    µs per physics step of a full recorded run (callbacks installed: frict
          controller, drive limits; every sample kept, contacts and divergence checked) against a
          bare ``mj_step`` of the same compiled model stepped in C, N = 3, 30, 300; then
          with a 6 m sensing range (the cell grid), N = 300 and 1000, Elkilany and the
-         alpha-lattice, compiled only (model build outside the timed part); then the same
-         Elkilany runs in a perfect and an imperfect world (every feature of docs/robustness.md
+         alpha-lattice, compiled only (model build outside the timed part); then swarm100's
+         alpha-lattice in a perfect and an imperfect world (every feature of docs/robustness.md
          on, sensors updated every step, and every 0.2 s), N = 300 and 1000, and their ratios
          (aim <= 1.2); then the wheeled plant (diff_drive) at N = 3, 100, 1000 against a bare
          mj_step of the same wheeled model at rest (aim <= 1.5) and replaying the run's own
@@ -228,8 +228,9 @@ def bench_step_imperfect(quick: bool) -> None:
 
     if not available():
         return
-    print("perfect vs imperfect world (every feature on), elkilany2020, 6 m range, compiled,")
-    print("CPU µs per physics step, best of the trials taken in turn (ratio range over them)")
+    print("perfect vs imperfect world (every feature on), olfati2006 (swarm100's field),")
+    print("6 m range, compiled, CPU µs per physics step, best of the trials taken in turn")
+    print("(ratio range over them)")
     print("(imperfect: sensors every step; machinery: the same features at amplitudes 1e-9;")
     print(" GPS-like: imperfect with sensing.period = 0.2 s)")
     print(f"load average before: {os.getloadavg()[0]:.1f}")
