@@ -373,8 +373,9 @@ def _parser_env(sub) -> None:
     p.add_argument("--scenario", dest="scenario_option", action=argtypes.OldSpelling,
                    use="the positional SCENARIO: mjswarm env SCENARIO TASK",
                    help=argparse.SUPPRESS)  # fmt: skip
-    p.add_argument("--control", choices=["velocity", "force"], default="velocity",
-                   help="action: reference velocity (default) or force per robot")  # fmt: skip
+    p.add_argument("--control", choices=["velocity", "force", "wheels", "unicycle"],
+                   default="velocity", help="action per robot: reference velocity (default), "
+                   "force, or on a wheeled plant wheel speeds or (v, w)")  # fmt: skip
     step_help = "control step [s], a whole multiple of the physics step (default 0.05)"
     p.add_argument("--control-timestep", type=float, metavar="S", help=step_help)
     p.add_argument(

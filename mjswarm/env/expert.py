@@ -15,6 +15,13 @@ physics' state is the same as reading each robot's observation.
   step (``dt = control_timestep``, the field's analytic ``dv_ref`` as feed-forward), and sends its
   force saturated in norm to ``max_force`` (:func:`mjswarm.robot.plant.saturate_norm`); its state
   restarts on every episode's first step.
+
+On a wheeled plant the field runs at the points ``l`` ahead of the axles, as in the simulator
+(docs/plants/diff_drive.md), and two more modes map its ``v_ref`` kinematically, as Robotarium's
+``si_to_uni``: ``"unicycle"`` sends ``(v, w)`` (:func:`mjswarm.robot.plants.diff_drive.si_to_uni`,
+turn rate limited to ``max_turn_rate``) and ``"wheels"`` their wheel speeds
+(:func:`~mjswarm.robot.plants.diff_drive.unicycle_to_wheels`), each clipped to the action's
+bounds (:func:`mjswarm.env.physics.action_bounds`).
 """
 
 from __future__ import annotations
@@ -25,29 +32,56 @@ import dm_env
 import numpy as np
 from dm_control.rl import control
 
+from mjswarm.env.physics import action_bounds
 from mjswarm.robot.fields import clip_speed, common
 from mjswarm.robot.plant import saturate_norm
+from mjswarm.robot.plants import diff_drive as dd
+
+
+def field_points(env: control.Environment) -> tuple[np.ndarray, np.ndarray]:
+    """The positions and velocities (N, 2) [m, m/s] the field runs at: the robots' (the point
+    mass), or the points ``l`` ahead of the axles (a wheeled plant)."""
+    physics = env.physics
+    if not physics.wheeled:
+        return physics.positions(), physics.velocities()
+    s = dd.state(physics.data.qpos, physics.data.qvel, physics.n_robots)
+    ahead = env.task.scenario.plant.projection
+    return dd.point_ahead(s["centre"], s["vel"], s["heading"], s["omega"], ahead)
 
 
 def field_reference(env: control.Environment) -> tuple[np.ndarray, np.ndarray]:
     """The field's ``(v_ref, dv_ref)`` (N, 2) at the environment's current state, clipped."""
-    task, physics = env.task, env.physics
+    task = env.task
     s = task.scenario
+    pos, vel = field_points(env)
     v_ref, dv_ref = common.field_reference(  # walls and boxes too (docs/walls.md)
-        s.field, physics.positions(), physics.velocities(), task.target, task.obstacle_pos,
-        s.shapes(), task.d_des,
+        s.field, pos, vel, task.target, task.obstacle_pos, s.shapes(), task.d_des,
     )  # fmt: skip
     return clip_speed(v_ref, dv_ref, s.plant.max_speed)
+
+
+def _wheel_policy(env: control.Environment) -> Callable[[dm_env.TimeStep], np.ndarray]:
+    """The field's ``v_ref`` at the points ahead as ``(v, w)`` or as wheel speeds."""
+    mode, plant = env.task.mode, env.task.scenario.plant
+    _, low, high = action_bounds(mode, plant)
+
+    def policy(time_step: dm_env.TimeStep) -> np.ndarray:
+        v_ref = field_reference(env)[0]
+        v, w = dd.si_to_uni(v_ref, env.physics.headings(), plant.projection, plant.max_turn_rate)
+        if mode == "wheels":
+            action = dd.unicycle_to_wheels(v, w, plant.wheel_radius, plant.axle)
+        else:
+            action = np.stack([v, w], axis=1)
+        return np.clip(action, low, high)
+
+    return policy
 
 
 def expert_policy(env: control.Environment) -> Callable[[dm_env.TimeStep], np.ndarray]:
     """The paper's field (+ speed controller in force mode) as a policy of ``env``."""
     task = env.task
-    if task.mode not in ("force", "velocity"):
-        from mjswarm.checks import ConfigError
-
-        raise ConfigError(f"expert_policy drives control 'force' or 'velocity', not control "
-                          f"{task.mode!r} (load the environment in one of those)")  # fmt: skip
+    if task.mode in ("wheels", "unicycle"):
+        return _wheel_policy(env)
     if task.mode == "velocity":
 
         def velocity(time_step: dm_env.TimeStep) -> np.ndarray:
@@ -63,9 +97,8 @@ def expert_policy(env: control.Environment) -> Callable[[dm_env.TimeStep], np.nd
         if time_step.first():
             memory["state"] = controller.initial_state(s.n_robots)
         v_ref, dv_ref = field_reference(env)
-        u, memory["state"] = controller.force(
-            memory["state"], env.physics.velocities(), v_ref, dv_ref, dt
-        )
+        u, memory["state"] = controller.force(memory["state"], field_points(env)[1], v_ref,
+                                              dv_ref, dt)  # fmt: skip
         return saturate_norm(u, s.plant.max_force)
 
     return force

@@ -134,8 +134,30 @@ def test_action_specs_are_the_plants_limits_and_bad_modes_name_the_plant():
     within = r"within \[\[-0.12874, -4.85811\], \[0.12874, 4.85811\]\], got \[0.0, 9.0\]"
     with pytest.raises(ConfigError, match="action unicycle must be " + within):
         e.step(np.array([[0.0, 0.0], [0.0, 9.0], [0.0, 0.0]]))
-    with pytest.raises(ConfigError, match="expert_policy drives control 'force' or 'velocity'"):
-        env.expert_policy(e)
+
+
+@pytest.mark.parametrize("control", ["wheels", "unicycle", "velocity", "force"])
+def test_the_expert_drives_wheels_into_the_papers_triangle(control):
+    """The field at the points ahead, through the controller (velocity, force) or mapped to
+    (v, w) and the wheel speeds (si_to_uni): the paper's start and the 1 kg wheeled robot end by
+    the task's success in Elkilany's triangle (side 4.688 m, tests/env/test_env.py), within the
+    actions' bounds, well ahead of a random policy (which earns nothing in 60 s)."""
+    options = {"control_timestep": 0.05, "time_limit": 60.0, "overrides": ["plant.kind=diff_drive"]}
+    e = env.load("paper", "formation", control, **options)
+    policy, spec = env.expert_policy(e), e.action_spec()
+    ts, total = e.reset(), 0.0
+    while not ts.last():
+        action = policy(ts)
+        assert np.all(action >= spec.minimum) and np.all(action <= spec.maximum)
+        ts = e.step(action)
+        total += ts.reward
+    assert ts.discount == 1.0 and e.physics.time() < 60.0 - 1e-6  # ended by its success
+    p = e.physics.positions()
+    sides = [np.linalg.norm(p[i] - p[j]) for i, j in ((0, 1), (0, 2), (1, 2))]
+    np.testing.assert_allclose(sides, 4.688, atol=0.01)
+    r = env.load("paper", "formation", control, **options)
+    random_return, _ = env.run_episode(r, env.random_policy(r, seed=0))
+    assert total > random_return + 100.0, (total, random_return)
 
 
 def test_the_point_mass_observes_no_heading():
