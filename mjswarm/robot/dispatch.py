@@ -10,8 +10,9 @@ like any other code. So a kind from a plugin is dispatched exactly as a built-in
     controller_force(code, vx, vy, rx, ry, dx, dy, state, pending, i, dt, p) -> (ux, uy)
 
 An unknown code contributes nothing (the engine refuses a world whose kinds it did not compile).
-:func:`specialise` also binds the pair loops (all pairs, ``pairs_all``, and the cell grid's
-walk, ``pairs_grid``) as ``NAME(code, ...)``: one copy of the loop's source per kind with its
+:func:`specialise` also binds the field's loops (the all-pairs field, ``field_all``, and the
+cell grid's pair walk, ``pairs_grid``) as ``NAME(code, ...)``: one copy of the loop's source per
+kind with its
 code a constant, so that LLVM drops the other kinds' branches and each kind's pair loop holds
 its own kernels only (with every kind's kernels in one loop, a bigger kernel slowed every other
 kind's all-pairs loop by 40 % and the grid's by 13 %). The controller's dispatch is inlined into

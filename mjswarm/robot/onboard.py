@@ -216,6 +216,12 @@ def field(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, imp=N
     and added to both robots, so every robot still sums its neighbours in index order. An
     imperfect world's block ``imp`` scales every sensed distance and drops lost links. Walls
     and boxes ``shapes`` (K, 6) are sensed at their nearest points (:mod:`mjswarm.robot.walls`)."""
+    dispatch.field_all(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, imp, shapes)
+
+
+@jit  # one copy per kind: dispatch.specialise
+def field_all(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, imp, shapes):
+    """:func:`field`, one copy per kind."""
     n = pos.shape[0]
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
@@ -241,13 +247,6 @@ def field(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, imp=N
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v0, v1, w0, w1
     if shapes.shape[0] > 0:  # walls and boxes (h8-walls)
         walls.add_shapes(code, pos, vel, shapes, n_obstacles, sensing, p, out, imp)
-    dispatch.pairs_all(code, pos, vel, sensing, p, out, imp)
-
-
-@jit  # one copy per kind: dispatch.specialise
-def pairs_all(code, pos, vel, sensing, p, out, imp):
-    """Add every sensed pair's terms to ``out`` (N, 4) (:func:`field`'s pair loop)."""
-    n = pos.shape[0]
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
         v0, v1, w0, w1 = out[i, 0], out[i, 1], out[i, 2], out[i, 3]
@@ -403,7 +402,7 @@ def _forces(ud, t, pos, vel, ctrl, new, imp):
         ud[STATUS] = float(int(ud[STATUS]) | STATUS_NONFINITE)
 
 
-dispatch.specialise("pairs_all", pairs_all)
+dispatch.specialise("field_all", field_all)
 
 
 @jit
