@@ -10,8 +10,9 @@ Rebuilt on every call (O(N + H)); then robot ``i`` walks the buckets of its 3 x 
 takes only ``j > i`` whose *own* cell is the visited one (two cells may share a bucket: each
 ``j`` is still counted once), so every pair within range is evaluated once with its symmetric
 gain and added to both robots, as in the all-pairs loop: O(N k) for k robots in the 3 x 3 cells.
-An imperfect world lists each robot's neighbours in range first (its ``near`` words, N) and adds
-their terms after: the same pairs in the same order (:func:`pairs_grid`).
+An imperfect world lists each robot's neighbours in range first (a list in its block,
+``impaired.near_list``) and adds their terms after: the same pairs in the same order
+(:func:`pairs_grid`).
 Obstacles are sensed through a static grid of the same cells built once by :func:`write` when
 there are at least :data:`OBSTACLE_GRID_MIN` of them, by a plain loop with the range test
 otherwise. With an infinite range the all-pairs loop :func:`field` runs as before (same code,
@@ -28,7 +29,6 @@ from mjswarm.robot.jit import jit
 
 D_MIN = 1e-9  # [m] coincident points contribute nothing (as mjswarm.robot.fields.common)
 OFF_GRID, BUCKETS, O_BUCKETS, CELL = range(32, 36)  # the grids' header words (onboard's header)
-M_WORD = 3  # onboard's header word M: the number of obstacles
 NO_BLOCK = None  # the imperfect block of a perfect world (the loops' default): compiled, their
 # ``if imp is not None`` branches are pruned before typing, so a perfect world's code holds none
 # of the imperfect world's
@@ -172,9 +172,8 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
     head = ud[at : at + n_buckets]
     next_ = ud[at + n_buckets : at + n_buckets + n]
     cells = ud[at + n_buckets + n : at + n_buckets + 3 * n].reshape((n, 2))
-    o_buckets = int(ud[O_BUCKETS])  # the obstacles' grid (if any) lies before the list
-    near_at = at + n_buckets + 3 * n + (o_buckets + 3 * int(ud[M_WORD]) if o_buckets > 0 else 0)
-    near = ud[near_at : near_at + n]
+    if imp is not None:
+        near = impaired.near_list(imp)
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
         v0, v1, w0, w1 = out[i, 0], out[i, 1], out[i, 2], out[i, 3]

@@ -5,9 +5,10 @@ the drive's bias and factor, and faults, as scalar functions over a block of the
 The block (float64 words from its offset): :data:`PARAMS` parameter words, then ``hidden`` (N,)
 (1 for a vanished robot), the ring of true states ``(x, y, vx, vy)`` of the last ``slots``
 steps (slots, N, 4), the sensed positions and velocities (N, 2 each), the drive's bias (N, 2),
-the fault's step and mode of every robot (N each) and the stuck sensors' positions (N, 3:
-``x, y, set``). The model and its reasons: ``docs/robustness.md``;
-:mod:`mjswarm.robot.imperfection` fills the block, :mod:`mjswarm.robot.noise` draws the noise.
+the fault's step and mode of every robot (N each), the stuck sensors' positions (N, 3:
+``x, y, set``) and the cell grid walk's list of neighbours (N, :func:`near_list`). The model
+and its reasons: ``docs/robustness.md``; :mod:`mjswarm.robot.imperfection` fills the block,
+:mod:`mjswarm.robot.noise` draws the noise.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ NONE, STOP, VANISH, STUCK, WANDER = range(5)
 
 def block_size(n: int, slots: int) -> int:
     """Words of the block for ``n`` robots and a ring of ``slots`` steps."""
-    return PARAMS + n + 4 * slots * n + 4 * n + 2 * n + 2 * n + 3 * n
+    return PARAMS + n + 4 * slots * n + 4 * n + 2 * n + 2 * n + 3 * n + n
 
 
 @jit
@@ -43,6 +44,15 @@ def offsets(n, slots):
     bias = sensed + 4 * n
     fault = bias + 2 * n
     return ring, sensed, bias, fault, fault + 2 * n
+
+
+@jit
+def near_list(imp):
+    """The block's last N words: the cell grid walk's scratch list of one robot's neighbours
+    in range (robot indices as floats; :func:`mjswarm.robot.grid.pairs_grid`)."""
+    n = int(imp[N_ROBOTS])
+    at = offsets(n, int(imp[SLOTS]))[4] + 3 * n
+    return imp[at : at + n]
 
 
 @jit

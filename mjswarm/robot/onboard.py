@@ -98,9 +98,9 @@ def layout(
     """``(offsets, size)``: the offsets of the arrays after the header and the total size of the
     world's memory in float64 words. A finite ``sensing_range`` [m] adds the robots' grid (bucket
     heads, ``next``, cells (N, 2)) and, from :data:`OBSTACLE_GRID_MIN` obstacles on, the
-    obstacles' grid (the same three arrays); ``imperfect`` words the imperfect world's block
-    (with a finite range also the grid walk's list, N words), ``wheels`` the wheeled plant's
-    (:mod:`mjswarm.robot.wheels`); ``n_shapes`` walls and boxes (K, 6) after the obstacles."""
+    obstacles' grid (the same three arrays); ``imperfect`` words the imperfect world's block,
+    ``wheels`` the wheeled plant's (:mod:`mjswarm.robot.wheels`); ``n_shapes`` walls and boxes
+    (K, 6) right after the obstacles."""
     grid = math.isfinite(sensing_range)
     obstacle_grid = grid and n_obstacles >= OBSTACLE_GRID_MIN
     n, m = n_robots, n_obstacles
@@ -121,7 +121,6 @@ def layout(
         ("o_head", buckets(m) if obstacle_grid else 0),
         ("o_next", m if obstacle_grid else 0),
         ("o_cell", 2 * m if obstacle_grid else 0),
-        ("near", n if grid and imperfect else 0),  # the imperfect grid walk's list
         ("held", 4 * n),
         ("imperfect", imperfect),
         ("wheels", wheels),
