@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from mjswarm.robot import dispatch, impaired, walls
 from mjswarm.robot.fields.common import NO_SHAPES
 from mjswarm.robot.jit import jit
@@ -44,6 +46,21 @@ def buckets(count: int) -> int:
 
 
 # --- the cell grid ------------------------------------------------------------------------------
+
+
+@jit
+def square_bound(r):
+    """The largest float ``x`` with ``sqrt(x) <= r`` (``r`` >= 0 finite; ``r`` itself if not):
+    ``x <= square_bound(r)`` is exactly ``math.sqrt(x) <= r`` (sqrt is correctly rounded, so
+    monotonic), without the square root."""
+    if not math.isfinite(r):
+        return r
+    x = r * r
+    while math.sqrt(x) > r:
+        x = np.nextafter(x, -math.inf)
+    while math.sqrt(np.nextafter(x, math.inf)) <= r:
+        x = np.nextafter(x, math.inf)
+    return x
 
 
 @jit
@@ -172,8 +189,9 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
     head = ud[at : at + n_buckets]
     next_ = ud[at + n_buckets : at + n_buckets + n]
     cells = ud[at + n_buckets + n : at + n_buckets + 3 * n].reshape((n, 2))
-    if imp is not None:
+    if imp is not None:  # the tests on squared distances (square_bound), exactly
         near = impaired.near_list(imp)
+        lo, hi = square_bound(D_MIN), square_bound(sensing)
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
         v0, v1, w0, w1 = out[i, 0], out[i, 1], out[i, 2], out[i, 3]
@@ -185,10 +203,9 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
                 while j > i:  # a bucket lists decreasing indices: only j > i are left
                     if imp is not None:  # listed if in range (NaN: not)
                         rx, ry = px - pos[j, 0], py - pos[j, 1]
-                        d = math.sqrt(rx * rx + ry * ry)
+                        x = rx * rx + ry * ry
                         near[count] = j
-                        count += (cells[j, 0] == ax) & (cells[j, 1] == ay) & (d > D_MIN) & (
-                            d <= sensing)  # fmt: skip
+                        count += (cells[j, 0] == ax) & (cells[j, 1] == ay) & (x > lo) & (x <= hi)
                     elif cells[j, 0] == ax and cells[j, 1] == ay:
                         rx, ry = px - pos[j, 0], py - pos[j, 1]
                         d = math.sqrt(rx * rx + ry * ry)
@@ -203,7 +220,7 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
                     j = int(next_[j])
         if imp is not None:  # an imperfect world's list
             for k in range(count):
-                j = int(near[k])
+                j = near[k]
                 rx, ry = px - pos[j, 0], py - pos[j, 1]
                 f = impaired.link(imp, i, j)  # 0: a lost link
                 if f > 0.0:

@@ -6,14 +6,18 @@ The block (float64 words from its offset): :data:`PARAMS` parameter words, then 
 (1 for a vanished robot), the ring of true states ``(x, y, vx, vy)`` of the last ``slots``
 steps (slots, N, 4), the sensed positions and velocities (N, 2 each), the drive's bias (N, 2),
 the fault's step and mode of every robot (N each), the stuck sensors' positions (N, 3:
-``x, y, set``) and the cell grid walk's list of neighbours (N, :func:`near_list`). The model
-and its reasons: ``docs/robustness.md``; :mod:`mjswarm.robot.imperfection` fills the block,
+``x, y, set``), the cell grid walk's list of neighbours (N, :func:`near_list`) and the draws
+of every robot (:func:`draws`: the words (N,) they are drawn from, the target's range factors
+(N, 1) of the update and the drive's factor normals (N, 2) of the step). The model and its
+reasons: ``docs/robustness.md``; :mod:`mjswarm.robot.imperfection` fills the block,
 :mod:`mjswarm.robot.noise` draws the noise.
 """
 
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from mjswarm.robot import noise
 from mjswarm.robot.jit import jit
@@ -33,7 +37,7 @@ NONE, STOP, VANISH, STUCK, WANDER = range(5)
 
 def block_size(n: int, slots: int) -> int:
     """Words of the block for ``n`` robots and a ring of ``slots`` steps."""
-    return PARAMS + n + 4 * slots * n + 4 * n + 2 * n + 2 * n + 3 * n + n
+    return PARAMS + n + 4 * slots * n + 4 * n + 2 * n + 2 * n + 3 * n + n + 4 * n
 
 
 @jit
@@ -48,11 +52,32 @@ def offsets(n, slots):
 
 @jit
 def near_list(imp):
-    """The block's last N words: the cell grid walk's scratch list of one robot's neighbours
-    in range (robot indices as floats; :func:`mjswarm.robot.grid.pairs_grid`)."""
+    """The cell grid walk's scratch list of one robot's neighbours in range (N,) (robot
+    indices, int64; :func:`mjswarm.robot.grid.pairs_grid`)."""
     n = int(imp[N_ROBOTS])
     at = offsets(n, int(imp[SLOTS]))[4] + 3 * n
-    return imp[at : at + n]
+    return imp[at : at + n].view(np.int64)
+
+
+@jit
+def draws_at(imp):
+    """The offset of :func:`draws` in the block (for a robot's own word: no arrays made)."""
+    n = int(imp[N_ROBOTS])
+    return offsets(n, int(imp[SLOTS]))[4] + 4 * n
+
+
+@jit
+def draws(imp):
+    """The block's draws of every robot (module docstring): ``(words, target, drive)``, (N,)
+    uint64, (N, 1) and (N, 2): batches of :mod:`mjswarm.robot.noise`'s ``*_into``, which
+    cost half the robot-by-robot draws."""
+    n, at = int(imp[N_ROBOTS]), draws_at(imp)
+    words = imp[at : at + n].view(np.uint64)
+    return (
+        words,
+        imp[at + n : at + 2 * n].reshape((n, 1)),
+        imp[at + 2 * n : at + 4 * n].reshape((n, 2)),
+    )
 
 
 @jit
@@ -80,6 +105,11 @@ def set_update(imp, ks):
     _store(imp, PRE_RANGE, noise.prefix(k64, noise.RANGE, ks))
     _store(imp, PRE_TARGET, noise.prefix(k64, noise.TARGET_RANGE, ks))
     _store(imp, PRE_OBSTACLE, noise.prefix(k64, noise.OBSTACLE_RANGE, ks))
+    if imp[RANGE] > 0.0:  # every robot's factor on its distance to the target (point)
+        words, target, _ = draws(imp)
+        noise.normal_into(_load(imp, PRE_TARGET), target, words)
+        for i in range(target.shape[0]):
+            target[i, 0] = max(1.0 + imp[RANGE] * target[i, 0], RANGE_FLOOR)
 
 
 @jit
@@ -124,12 +154,12 @@ def sense(imp, t, pos, vel, new):
     set_update(imp, ks)
     src = max(ks - int(imp[LATENCY]), 0) % slots
     sigma = imp[SIGMA]
-    pre = noise.prefix(key(imp), noise.POSITION, ks)
+    if sigma > 0.0:  # the noise first, in spos
+        noise.normals_into(noise.prefix(key(imp), noise.POSITION, ks), spos, draws(imp)[0])
     for i in range(n):
         x, y = ring[src, i, 0], ring[src, i, 1]
         if sigma > 0.0:
-            zx, zy = noise.normals_at(pre, i)
-            x, y = x + sigma * zx, y + sigma * zy
+            x, y = x + sigma * spos[i, 0], y + sigma * spos[i, 1]
         vx, vy = ring[src, i, 2], ring[src, i, 3]
         imp[PARAMS + i] = 0.0
         mode = imp[fault_at + n + i]
@@ -177,22 +207,24 @@ def point(imp, kind, i, m):
     ``m`` (``kind`` 1) this update."""
     if imp[RANGE] <= 0.0:
         return 1.0
-    pre = _load(imp, PRE_TARGET if kind == 0 else PRE_OBSTACLE)
-    return _factor(pre, i | (m << noise.ROBOT_BITS), imp[RANGE])
+    if kind == 0:  # drawn for every robot by set_update
+        return imp[draws_at(imp) + int(imp[N_ROBOTS]) + i]
+    return _factor(_load(imp, PRE_OBSTACLE), i | (m << noise.ROBOT_BITS), imp[RANGE])
 
 
 @jit
 def actuate(imp, i, t, ux, uy):
     """The force robot ``i``'s drive applies for the command ``(ux, uy)`` [N] at time ``t``:
     ``f (u + b)`` per axis (ARGoS's actuator model), a failed motor's 0 (``stop``,
-    ``vanish``) or a wandering robot's random drive at full force."""
-    return actuate_at(imp, drive_words(imp, t), i, ux, uy)
+    ``vanish``) or a wandering robot's random drive at full force. Robot by robot; the loop
+    draws every robot's factor at once (:func:`drive_words`, :func:`actuate_at`)."""
+    k, bias_at, fault_at, n, pre = _drive(imp, t)
+    fx, fy = noise.normals_at(pre, i) if imp[FACTOR] > 0.0 else (0.0, 0.0)
+    return _actuate(imp, (k, bias_at, fault_at, n, 0), i, ux, uy, fx, fy)
 
 
 @jit
-def drive_words(imp, t):
-    """The words of :func:`actuate_at` at time ``t`` [s], the same for every robot of a call:
-    ``(step, bias offset, fault offset, n, the factor's noise.prefix)``."""
+def _drive(imp, t):
     n = int(imp[N_ROBOTS])
     _, _, bias_at, fault_at, _ = offsets(n, int(imp[SLOTS]))
     k = step_of(t, imp[DT])
@@ -204,9 +236,27 @@ def drive_words(imp, t):
 
 
 @jit
+def drive_words(imp, t):
+    """The words of :func:`actuate_at` at time ``t`` [s], the same for every robot of a call:
+    ``(step, bias offset, fault offset, n, factor normals' offset)``; with a factor, every
+    robot's factor normals of the step are drawn into the block first (:func:`draws`)."""
+    k, bias_at, fault_at, n, pre = _drive(imp, t)
+    if imp[FACTOR] > 0.0:
+        words, _, drive = draws(imp)
+        noise.normals_into(pre, drive, words)
+    return k, bias_at, fault_at, n, draws_at(imp) + 2 * n
+
+
+@jit
 def actuate_at(imp, words, i, ux, uy):
     """:func:`actuate` with the call's :func:`drive_words`."""
-    k, bias_at, fault_at, n, pre = words
+    at = words[4] + 2 * i
+    return _actuate(imp, words, i, ux, uy, imp[at], imp[at + 1])
+
+
+@jit
+def _actuate(imp, words, i, ux, uy, fx, fy):
+    k, bias_at, fault_at, n, _ = words
     mode = imp[fault_at + n + i]
     if mode != NONE and k >= imp[fault_at + i]:
         if mode == STOP or mode == VANISH:
@@ -217,6 +267,5 @@ def actuate_at(imp, words, i, ux, uy):
             uy = imp[MAX_FORCE] * math.sin(2.0 * math.pi * turn)
     ux, uy = ux + imp[bias_at + 2 * i], uy + imp[bias_at + 2 * i + 1]
     if imp[FACTOR] > 0.0:
-        fx, fy = noise.normals_at(pre, i)
         ux, uy = ux * (1.0 + imp[FACTOR] * fx), uy * (1.0 + imp[FACTOR] * fy)
     return ux, uy

@@ -124,14 +124,31 @@ ZIG_K, ZIG_W, ZIG_F = _ziggurat_tables()
 
 
 @jit
+def _high(z):
+    """The high 32 bits of the word ``z`` as a signed 32-bit integer (without a branch: its
+    sign is a coin toss that no branch predictor learns)."""
+    hz = i64(z >> 32)
+    return hz - ((hz >> 31) << 32)
+
+
+@jit
+def _normal_of(z):
+    """:func:`_ziggurat`'s ``(x, last word)`` with its first try written out: the 99 % of the
+    draws that take it cost a comparison and a product, with no call and no loop."""
+    hz = _high(z)
+    iz = hz & 127
+    if abs(hz) < ZIG_K[iz]:
+        return hz * ZIG_W[iz], z
+    return _ziggurat(z)
+
+
+@jit
 def _ziggurat(z):
     """A standard normal number from the word ``z`` and, rarely (1 % of the time), the words
     after it (``mix(z)``, ...): ``(x, last word)``. The fast path is one comparison and one
     product; the wedges and the tail (beyond 3.44) are exact rejection."""
     while True:
-        hz = i64(z >> 32)
-        if hz >= 2147483648:
-            hz -= 4294967296  # a signed 32-bit integer
+        hz = _high(z)
         iz = hz & 127
         x = hz * ZIG_W[iz]
         if abs(hz) < ZIG_K[iz]:
@@ -159,7 +176,7 @@ def normal(key, stream, step, b):
 @jit
 def normal_at(pre, b):
     """:func:`normal` after the :func:`prefix` ``pre``."""
-    return _ziggurat(bits_at(pre, b))[0]
+    return _normal_of(bits_at(pre, b))[0]
 
 
 @jit
@@ -171,8 +188,51 @@ def normals(key, stream, step, b):
 @jit
 def normals_at(pre, b):
     """:func:`normals` after the :func:`prefix` ``pre``."""
-    x, z = _ziggurat(bits_at(pre, b))
-    return x, _ziggurat(mix(z ^ GOLDEN))[0]
+    x, z = _normal_of(bits_at(pre, b))
+    return x, _normal_of(mix(z ^ GOLDEN))[0]
+
+
+@jit
+def _first_tries(words, out, col):
+    """``out[i, col]``: the ziggurat's first try on ``words[i]`` for every ``i`` (a loop without
+    a branch, which the compiler vectorises); :func:`_other_tries` mends the rest."""
+    for i in range(words.shape[0]):
+        hz = _high(u64(words[i]))
+        out[i, col] = hz * ZIG_W[hz & 127]
+
+
+@jit
+def _other_tries(words, out, col):
+    """Mend the 1 % of ``out[i, col]`` whose first try failed, with the whole ziggurat:
+    ``words[i]`` becomes the last word it used (:func:`_ziggurat`)."""
+    for i in range(words.shape[0]):
+        hz = _high(u64(words[i]))
+        if not abs(hz) < ZIG_K[hz & 127]:
+            out[i, col], words[i] = _ziggurat(u64(words[i]))
+
+
+@jit
+def normals_into(pre, out, words):
+    """``out[i] = normals_at(pre, i)`` for every row ``i`` of ``out`` (N, 2), the same numbers
+    in passes that the compiler vectorises (``words``: (N,) uint64 scratch)."""
+    for i in range(words.shape[0]):
+        words[i] = bits_at(pre, i)
+    _first_tries(words, out, 0)
+    _other_tries(words, out, 0)
+    for i in range(words.shape[0]):
+        words[i] = mix(u64(words[i]) ^ GOLDEN)
+    _first_tries(words, out, 1)
+    _other_tries(words, out, 1)
+
+
+@jit
+def normal_into(pre, out, words):
+    """``out[i, 0] = normal_at(pre, i)`` for every row ``i`` of ``out`` (N, 1), as
+    :func:`normals_into`."""
+    for i in range(words.shape[0]):
+        words[i] = bits_at(pre, i)
+    _first_tries(words, out, 0)
+    _other_tries(words, out, 0)
 
 
 @jit
