@@ -192,6 +192,7 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
     if imp is not None:  # the tests on squared distances (square_bound), exactly
         near = impaired.near_list(imp)
         lo, hi = square_bound(D_MIN), square_bound(sensing)
+        links = impaired.link_words(imp)
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
         v0, v1, w0, w1 = out[i, 0], out[i, 1], out[i, 2], out[i, 3]
@@ -202,10 +203,11 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
                 j = int(head[bucket_of(ax, ay, n_buckets)])
                 while j > i:  # a bucket lists decreasing indices: only j > i are left
                     if imp is not None:  # listed if in range (NaN: not)
-                        rx, ry = px - pos[j, 0], py - pos[j, 1]
-                        x = rx * rx + ry * ry
-                        near[count] = j
-                        count += (cells[j, 0] == ax) & (cells[j, 1] == ay) & (x > lo) & (x <= hi)
+                        if cells[j, 0] == ax and cells[j, 1] == ay:
+                            rx, ry = px - pos[j, 0], py - pos[j, 1]
+                            x = rx * rx + ry * ry
+                            near[count] = j
+                            count += (x > lo) & (x <= hi)
                     elif cells[j, 0] == ax and cells[j, 1] == ay:
                         rx, ry = px - pos[j, 0], py - pos[j, 1]
                         d = math.sqrt(rx * rx + ry * ry)
@@ -218,20 +220,20 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
                             out[j, 2] -= b0
                             out[j, 3] -= b1
                     j = int(next_[j])
-        if imp is not None:  # an imperfect world's list
+        if imp is not None:  # an imperfect world's list, without its lost links
+            count = impaired.keep_links(imp, links, i, near, count)
             for k in range(count):
                 j = near[k]
                 rx, ry = px - pos[j, 0], py - pos[j, 1]
-                f = impaired.link(imp, i, j)  # 0: a lost link
-                if f > 0.0:
-                    d = math.sqrt(rx * rx + ry * ry)
-                    qx, qy = vx - vel[j, 0], vy - vel[j, 1]
-                    a0, a1, b0, b1 = _pair_terms(code, f * rx, f * ry, qx, qy, f * d, p)
-                    v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
-                    out[j, 0] -= a0
-                    out[j, 1] -= a1
-                    out[j, 2] -= b0
-                    out[j, 3] -= b1
+                f = impaired.link_factor(links, i, j)
+                d = math.sqrt(rx * rx + ry * ry)
+                qx, qy = vx - vel[j, 0], vy - vel[j, 1]
+                a0, a1, b0, b1 = _pair_terms(code, f * rx, f * ry, qx, qy, f * d, p)
+                v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
+                out[j, 0] -= a0
+                out[j, 1] -= a1
+                out[j, 2] -= b0
+                out[j, 3] -= b1
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v0, v1, w0, w1
 
 

@@ -202,6 +202,40 @@ def link(imp, i, j):
 
 
 @jit
+def link_words(imp):
+    """:func:`link`'s words of this update, the same for every link of a call: ``(dropout,
+    its noise.prefix, range noise, its noise.prefix)``."""
+    return imp[DROPOUT], _load(imp, PRE_DROPOUT), imp[RANGE], _load(imp, PRE_RANGE)
+
+
+@jit
+def keep_links(imp, words, i, near, count):
+    """Keep, in order, the links of robot ``i`` to the first ``count`` robots ``near`` that
+    :func:`link` does not lose (dropout, a vanished robot) and return how many: without a
+    branch on the draw, which no predictor learns."""
+    if imp[PARAMS + i] > 0.0:
+        return 0
+    dropout, pre = words[0], words[1]
+    kept = 0
+    for k in range(count):
+        j = near[k]
+        near[kept] = j
+        keep = imp[PARAMS + j] == 0.0
+        if dropout > 0.0:
+            keep = keep & (noise.uniform_at(pre, noise.pair(i, j)) >= dropout)
+        kept += keep
+    return kept
+
+
+@jit
+def link_factor(words, i, j):
+    """:func:`link`'s factor of a link that :func:`keep_links` kept."""
+    if words[2] > 0.0:
+        return _factor(words[3], noise.pair(i, j), words[2])
+    return 1.0
+
+
+@jit
 def point(imp, kind, i, m):
     """The factor on robot ``i``'s sensed distance to the target (``kind`` 0) or obstacle
     ``m`` (``kind`` 1) this update."""
