@@ -11,8 +11,9 @@ takes only ``j > i`` whose *own* cell is the visited one (two cells may share a 
 ``j`` is still counted once), so every pair within range is evaluated once with its symmetric
 gain and added to both robots, as in the all-pairs loop: O(N k) for k robots in the 3 x 3 cells.
 An imperfect world lists each robot's neighbours in range first (a list in its block,
-``impaired.near_list``) and adds their terms after: the same pairs in the same order
-(:func:`pairs_grid`).
+``impaired.near_list``; the range test on squared distances, :func:`square_bound`), drops its
+lost links (``impaired.keep_links``) and adds their terms after: the same pairs in the same
+order (:func:`pairs_grid`).
 Obstacles are sensed through a static grid of the same cells built once by :func:`write` when
 there are at least :data:`OBSTACLE_GRID_MIN` of them, by a plain loop with the range test
 otherwise. With an infinite range the all-pairs loop :func:`field` runs as before (same code,
@@ -181,9 +182,11 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
     """Add every sensed pair's terms to ``out`` (N, 4) through the robots' grid that
     :func:`field_grid` has just built (its pair walk). An imperfect world (``imp``) lists
     robot ``i``'s neighbours ``j > i`` within range first, without a branch on the range
-    test, then adds their terms in the list's order: the same pairs in the same order, but
-    sensing noise changes the tests' outcomes from step to step, which a branch predictor
-    cannot learn (the walk that tests each pair cost twice as much under 0.1 m of noise)."""
+    test, keeps the links it does not lose (``impaired.keep_links``, without a branch on the
+    draw), then adds their terms in the list's order: the same pairs in the same order.
+    Sensing noise changes the range tests' outcomes from step to step, which a branch
+    predictor cannot learn (the walk that tests each pair cost twice as much under 0.1 m of
+    noise); the cell test stays a branch, as a robot's cell rarely changes."""
     n = pos.shape[0]
     at, n_buckets = int(ud[OFF_GRID]), int(ud[BUCKETS])
     head = ud[at : at + n_buckets]

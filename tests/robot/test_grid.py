@@ -133,3 +133,20 @@ def test_an_infinite_range_keeps_no_grid():
     offsets, size = onboard.layout_of(law, 3)
     assert offsets["head"] == offsets["o_cell"] == offsets["held"]  # no words for grids
     assert size == offsets["held"] + 4 * 3  # only the held rows (N, 4) follow
+
+
+@pytest.mark.parametrize("r", [1e-9, 0.3, 1.0, 6.0, 7.123456789, 1e3, 2.0**0.5])
+def test_square_bound_is_the_exact_squared_range_test(r):
+    """grid.square_bound(r) is the largest x with sqrt(x) <= r: the imperfect walk's test
+    x <= bound is the perfect walk's sqrt(x) <= r for every float, here the floats around it."""
+    from mjswarm.robot.grid import square_bound
+
+    bound = square_bound(r)
+    assert math.sqrt(bound) <= r < math.sqrt(np.nextafter(bound, math.inf))
+    x = bound
+    for _ in range(4):  # a few floats either side
+        x = np.nextafter(x, 0.0)
+    for _ in range(9):
+        assert (x <= bound) == (math.sqrt(x) <= r)
+        x = np.nextafter(x, math.inf)
+    assert square_bound(math.inf) == math.inf

@@ -172,3 +172,52 @@ def test_faults_in_the_loop():
     np.testing.assert_array_equal(spos[2], stuck)  # keeps reporting where it was
     np.testing.assert_array_equal(svel[2], 0.0)
     np.testing.assert_array_equal(spos[0], pos[0] + 6)  # a stopped robot is still sensed
+
+
+def test_batched_normals_equal_robot_by_robot_draws_with_their_rejections():
+    """noise.normals_into / normal_into (the compiled loop's batches) give exactly
+    normals_at / normal_at of every robot, in Python and compiled, the ziggurat's slow path
+    (about 1 % of the first tries) included."""
+    import numba
+
+    @numba.njit
+    def batches(pre, two, one, words):
+        noise.normals_into(pre, two, words)
+        noise.normal_into(pre, one, words)
+
+    n = 20_000
+    pre = noise.prefix(KEY, noise.POSITION, 41)
+    first = [noise.bits_at(pre, i) for i in range(n)]
+    rejected = sum(not abs(noise._high(z)) < noise.ZIG_K[noise._high(z) & 127] for z in first)
+    assert rejected > 50  # the mending pass runs (expected about 1.2 % of 20000)
+    want2 = np.array([noise.normals_at(pre, i) for i in range(n)])
+    want1 = np.array([noise.normal_at(pre, i) for i in range(n)])
+    for compile_them in (False, True):
+        two, one, words = np.zeros((n, 2)), np.zeros((n, 1)), np.zeros(n, np.uint64)
+        if compile_them:
+            batches(np.uint64(pre), two, one, words)
+        else:
+            batches.py_func(pre, two, one, words)
+        assert np.array_equal(two, want2) and np.array_equal(one[:, 0], want1)
+
+
+def test_kept_links_are_the_links_that_link_does_not_lose():
+    """impaired.keep_links (the grid walk's branch-free filter) keeps, in order, exactly the
+    robots whose link() is not 0 (dropout, a vanished robot at either end), and link_factor
+    gives link()'s factor."""
+    n = 60
+    faults = Faults(listed=[{"robot": 4, "time": 0.0, "mode": "vanish"},
+                            {"robot": 9, "time": 0.0, "mode": "vanish"}])  # fmt: skip
+    _, block = world(n, sensing=Sensing(dropout=0.3, range_noise=0.05), faults=faults)
+    pos, vel = np.arange(2 * n, dtype=float).reshape(n, 2), np.zeros((n, 2))
+    impaired.sense(block, 0.0, pos, vel, True)  # the update: hidden robots and noise words
+    words = impaired.link_words(block)
+    lost = 0
+    for i in range(n):
+        near = np.arange(i + 1, n, dtype=np.int64)
+        want = [(j, impaired.link(block, i, j)) for j in near]
+        count = impaired.keep_links(block, words, i, near, len(near))
+        kept = [(int(j), impaired.link_factor(words, i, int(j))) for j in near[:count]]
+        assert kept == [(j, f) for j, f in want if f > 0.0]
+        lost += len(want) - count
+    assert 0.25 * n * (n - 1) / 2 < lost < 0.45 * n * (n - 1) / 2  # 30 % dropout and 2 vanished
