@@ -12,6 +12,8 @@ step:    µs per physics step of a full recorded run (callbacks installed: frict
          (aim <= 1.2); then the wheeled plant (diff_drive) at N = 3, 100, 1000 against a bare
          mj_step of the same wheeled model at rest (aim <= 1.5) and replaying the run's own
          commands (mujoco.rollout, no callbacks), with robot-steps/s.
+features: where the imperfect world's cost goes: the runs of step's imperfect table with one
+         feature on at a time (and all at 1e-9) against the perfect world, N = 300 and 1000.
 plugin:  a field kind from outside the package (scripts/bench_kinds.py) against the built-in
          kind of the same equations, compiled, N = 3 (all pairs), 300 and 1000 (6 m range).
 compile: cold (empty cache) and warm compile of each variant of the C callbacks (point mass,
@@ -131,11 +133,8 @@ def bench_step_wheels(quick: bool) -> None:
             scenario = with_changes(layout(3, 1, seed=1), [f"duration={duration}",
                                                             "plant.kind=diff_drive"])  # fmt: skip
         else:
-            half = 2.5 * n**0.5
             scenario = load_scenario("swarm100", [
-                f"duration={duration}", "plant.kind=diff_drive", "field.sensing_range=6.0",
-                f"robots.count={n}", f"robots.region=[[{-half}, {-half}], [{half}, {half}]]",
-                "robots.min_spacing=2.0", "target.position=[0.0, 0.0]", "obstacles=[]",
+                f"duration={duration}", "plant.kind=diff_drive", *spread(n),
             ])  # fmt: skip
         model = build_model(scenario)
         bare, best = _paired_us(scenario, model, "numba", steps, 3)
@@ -194,12 +193,9 @@ def bench_step_range(quick: bool) -> None:
     print(f"{'N':>5} {'field':>16} {'bare mj_step [us]':>18} {'numba [us]':>11} {'ratio':>6}")
     for n in (300, 1000):
         steps = {300: 2000, 1000: 1000}[n] // (4 if quick else 1)
-        half = 2.5 * n**0.5  # [m] a square of side 5 sqrt(N): one robot per 25 m^2
         for label, kind, extra in FIELD_ROWS:
             scenario = load_scenario("swarm100", [
-                f"duration={steps * 0.001}", f"field.kind={kind}", "field.sensing_range=6.0",
-                f"robots.count={n}", f"robots.region=[[{-half}, {-half}], [{half}, {half}]]",
-                "robots.min_spacing=2.0", "target.position=[0.0, 0.0]", "obstacles=[]", *extra,
+                f"duration={steps * 0.001}", f"field.kind={kind}", *spread(n), *extra,
             ])  # fmt: skip
             model = build_model(scenario)
             bare, best = _paired_us(scenario, model, "numba", steps, 3)
@@ -218,13 +214,71 @@ TINY = [  # the same features at negligible amplitudes: the machinery's cost alo
 ]  # fmt: skip
 
 
+def spread(n: int, sensing: str = "6.0") -> list[str]:
+    """swarm100's overrides for ``n`` robots one per 25 m^2 (a square of side 5 sqrt(n) [m],
+    about d apart) around a target at the origin, no obstacles, a ``sensing`` range [m]."""
+    half = 2.5 * n**0.5
+    return [f"field.sensing_range={sensing}", f"robots.count={n}",
+            f"robots.region=[[{-half}, {-half}], [{half}, {half}]]", "robots.min_spacing=2.0",
+            "target.position=[0.0, 0.0]", "obstacles=[]"]  # fmt: skip
+
+
+def _in_turn(n: int, steps: int, cases: dict[str, list[str]], trials: int) -> dict[str, list]:
+    """CPU µs per physics step of swarm100's compiled full run (:func:`spread` for ``n``
+    robots, ``steps`` steps) with each case's overrides, every case compiled first, then
+    ``trials`` runs of each taken in turn: ``{case: [µs per trial]}``."""
+    from mjswarm.studies.run import make_simulation
+
+    built = {}
+    for name, extra in cases.items():
+        scenario = load_scenario("swarm100", [f"duration={steps * 0.001}", *spread(n), *extra])
+        model = build_model(scenario)
+        make_simulation(scenario, model=model, backend="numba")  # compile / load once
+        built[name] = (scenario, model)
+    times = {name: [] for name in cases}
+    for _ in range(trials):
+        for name, (scenario, model) in built.items():
+            sim = make_simulation(scenario, model=model, backend="numba")
+            start = time.process_time()
+            sim.run()
+            times[name].append(1e6 * (time.process_time() - start) / steps)
+    return times
+
+
+FEATURES = {  # one section of IMPERFECT at a time (docs/robustness.md, "Cost")
+    "no noise": ["faults.rate=1e-9"], "all at 1e-9": TINY,
+    "position": ["sensing.position_noise=0.1"], "range": ["sensing.range_noise=0.05"],
+    "dropout": ["sensing.dropout=0.1"], "latency": ["sensing.latency=0.05"],
+    "bias": ["actuation.bias=0.2"], "factor": ["actuation.factor=0.1"], "all": IMPERFECT,
+}  # fmt: skip
+
+
+def bench_step_features(quick: bool) -> None:
+    """Where the imperfect world's cost goes: :func:`bench_step_imperfect`'s runs with one
+    feature on at a time, against the perfect world, best of 7 (5 with --quick) taken in turn."""
+    from mjswarm.sim.engine import available
+
+    if not available():
+        return
+    print("the imperfect world one feature at a time, olfati2006, 6 m range, compiled, CPU µs")
+    print("per physics step against the perfect world's (best of the trials taken in turn)")
+    print(f"load average before: {os.getloadavg()[0]:.1f}")
+    print(f"{'N':>5} {'perfect [us]':>13} " + " ".join(f"{k:>11}" for k in FEATURES))
+    for n in (300, 1000):
+        steps = {300: 2000, 1000: 1000}[n] // (4 if quick else 1)
+        times = _in_turn(n, steps, {"perfect": [], **FEATURES}, 5 if quick else 7)
+        best = {k: min(v) for k, v in times.items()}
+        ratios = " ".join(f"{best[k] / best['perfect']:11.2f}" for k in FEATURES)
+        print(f"{n:5d} {best['perfect']:13.1f} {ratios}", flush=True)
+    print(f"load average after: {os.getloadavg()[0]:.1f} (2 cores)")
+
+
 def bench_step_imperfect(quick: bool) -> None:
     """The compiled full run with a 6 m range, perfect against imperfect (same starts), in CPU
     time of this process (one thread): on a shared machine it varies less than wall time. The
     cases are taken in turn, best of 5 (3 with --quick), with the load average before and after;
     the range is the min..max ratio over the trials."""
     from mjswarm.sim.engine import available
-    from mjswarm.studies.run import make_simulation
 
     if not available():
         return
@@ -239,25 +293,9 @@ def bench_step_imperfect(quick: bool) -> None:
     trials = 3 if quick else 5
     for n in (300, 1000):
         steps = {300: 2000, 1000: 1000}[n] // (4 if quick else 1)
-        half = 2.5 * n**0.5  # [m] one robot per 25 m^2, as above
-        base = [f"duration={steps * 0.001}", "field.sensing_range=6.0", f"robots.count={n}",
-                f"robots.region=[[{-half}, {-half}], [{half}, {half}]]", "robots.min_spacing=2.0",
-                "target.position=[0.0, 0.0]", "obstacles=[]"]  # fmt: skip
         cases = {"perfect": [], "imperfect": IMPERFECT, "machinery": TINY,
                  "gps": [*IMPERFECT, "sensing.period=0.2"]}  # fmt: skip
-        built = {}
-        for name, extra in cases.items():
-            scenario = load_scenario("swarm100", base + extra)
-            model = build_model(scenario)
-            make_simulation(scenario, model=model, backend="numba")  # compile / load once
-            built[name] = (scenario, model)
-        times = {name: [] for name in cases}
-        for _ in range(trials):
-            for name, (scenario, model) in built.items():
-                sim = make_simulation(scenario, model=model, backend="numba")
-                start = time.process_time()
-                sim.run()
-                times[name].append(1e6 * (time.process_time() - start) / steps)
+        times = _in_turn(n, steps, cases, trials)
         best = {k: min(v) for k, v in times.items()}
         each = [a / b for a, b in zip(times["imperfect"], times["perfect"], strict=True)]
 
@@ -291,15 +329,11 @@ def plugin_rows(quick: bool) -> None:
     print(f"{'N':>5} {'range':>6} {'built-in [us]':>14} {'plugin [us]':>12} {'ratio':>6}")
     for n, sensing in ((3, "inf"), (300, "6.0"), (1000, "6.0")):
         steps = {3: 20000, 300: 1000, 1000: 500}[n] // (4 if quick else 1)
-        half = 2.5 * n**0.5
         best = {}
         sims = {}
         for kind in ("elkilany2020", "elkilany_copy"):
             scenario = load_scenario("swarm100", [
-                f"duration={steps * 0.001}", f"field.kind={kind}",
-                f"field.sensing_range={sensing}", f"robots.count={n}",
-                f"robots.region=[[{-half}, {-half}], [{half}, {half}]]",
-                "robots.min_spacing=2.0", "target.position=[0.0, 0.0]", "obstacles=[]",
+                f"duration={steps * 0.001}", f"field.kind={kind}", *spread(n, sensing),
             ])  # fmt: skip
             sims[kind] = (scenario, build_model(scenario))
             make_simulation(scenario, model=sims[kind][1], backend="numba")  # compile once
@@ -537,6 +571,7 @@ def bench_env(quick: bool) -> None:
 
 BENCHES = {
     "step": bench_step,
+    "features": bench_step_features,
     "plugin": bench_plugin,
     "env": bench_env,
     "compile": bench_compile,
