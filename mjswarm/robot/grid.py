@@ -10,10 +10,18 @@ Rebuilt on every call (O(N + H)); then robot ``i`` walks the buckets of its 3 x 
 takes only ``j > i`` whose *own* cell is the visited one (two cells may share a bucket: each
 ``j`` is still counted once), so every pair within range is evaluated once with its symmetric
 gain and added to both robots, as in the all-pairs loop: O(N k) for k robots in the 3 x 3 cells.
-An imperfect world lists each robot's neighbours in range first (a list in its block,
-``impaired.near_list``; the range test on squared distances, :func:`square_bound`), drops its
-lost links (``impaired.keep_links``) and adds their terms after: the same pairs in the same
-order (:func:`pairs_grid`).
+An imperfect world places the robots in the cells by the true positions their sensed ones
+were drawn around (``impaired.grid_positions``: they move slowly, where noisy sensed positions
+jump every update, and a robot whose cell changes every update costs the walk mispredicted
+branches), in cells widened by twice the noise's reach (``impaired.grid_reach``: no sensed
+position is farther from its grid position along either axis, so every pair within range still
+lies in the same or adjacent cells); it lists each robot's neighbours in range first (a list
+in its block, ``impaired.near_list``; the range test on squared sensed distances,
+:func:`square_bound`), drops its lost links (dropout, vanished robots: ``impaired.link``'s
+zeros) and adds their terms after (:func:`pairs_grid`). Inside these loops nothing takes an
+array per robot or pair (``impaired.target_factors``, ``obstacle_factor``, ``link_factor``
+take an update's arrays or scalars): numba counts references to an array passed to a
+function, two calls into its runtime (about 14 ns) per call.
 Obstacles are sensed through a static grid of the same cells built once by :func:`write` when
 there are at least :data:`OBSTACLE_GRID_MIN` of them, by a plain loop with the range test
 otherwise. With an infinite range the all-pairs loop :func:`field` runs as before (same code,
@@ -26,7 +34,7 @@ import math
 
 import numpy as np
 
-from mjswarm.robot import dispatch, impaired, walls
+from mjswarm.robot import dispatch, impaired, noise, walls
 from mjswarm.robot.fields.common import NO_SHAPES
 from mjswarm.robot.jit import jit
 
@@ -139,22 +147,28 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
     head = ud[at : at + n_buckets]
     next_ = ud[at + n_buckets : at + n_buckets + n]
     cells = ud[at + n_buckets + n : at + n_buckets + 3 * n].reshape((n, 2))
-    build_grid(pos, inv_side, head, next_, cells)
+    if imp is not None:  # placed by their grid positions, cells widened by the noise's reach
+        side = ud[CELL] + 2.0 * impaired.grid_reach(imp) * (1.0 + CELL_MARGIN)
+        build_grid(impaired.grid_positions(imp), 1.0 / side, head, next_, cells)
+    else:
+        build_grid(pos, inv_side, head, next_, cells)
     o_buckets = int(ud[O_BUCKETS])
     o_at = at + n_buckets + 3 * n
     o_head = ud[o_at : o_at + o_buckets]
     o_next = ud[o_at + o_buckets : o_at + o_buckets + n_obstacles]
     o_cells = ud[o_at + o_buckets + n_obstacles : o_at + o_buckets + 3 * n_obstacles]
+    if imp is not None:  # the update's words and arrays (no array passed per robot)
+        targets, words = impaired.target_factors(imp), impaired.point_words(imp)
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
-        f = impaired.point(imp, 0, i, 0) if imp is not None else 1.0
+        f = targets[i] if imp is not None else 1.0
         v0, v1, w0, w1 = _point_terms(0, code, f * (px - tx), f * (py - ty), vx, vy, p)
         if o_buckets == 0:
             for k in range(n_obstacles):
                 rx, ry = px - obstacles[k, 0], py - obstacles[k, 1]
                 if math.sqrt(rx * rx + ry * ry) > sensing:
                     continue
-                f = impaired.point(imp, 1, i, k) if imp is not None else 1.0
+                f = impaired.obstacle_factor(words, i, k) if imp is not None else 1.0
                 a0, a1, b0, b1 = _point_terms(1, code, f * rx, f * ry, vx, vy, p)
                 v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
         else:
@@ -166,7 +180,9 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
                         if o_cells[2 * k] == ax and o_cells[2 * k + 1] == ay:
                             rx, ry = px - obstacles[k, 0], py - obstacles[k, 1]
                             if math.sqrt(rx * rx + ry * ry) <= sensing:
-                                f = impaired.point(imp, 1, i, k) if imp is not None else 1.0
+                                f = 1.0
+                                if imp is not None:
+                                    f = impaired.obstacle_factor(words, i, k)
                                 a0, a1, b0, b1 = _point_terms(1, code, f * rx, f * ry, vx, vy,
                                                               p)  # fmt: skip
                                 v0, v1, w0, w1 = v0 + a0, v1 + a1, w0 + b0, w1 + b1
@@ -182,20 +198,21 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
     """Add every sensed pair's terms to ``out`` (N, 4) through the robots' grid that
     :func:`field_grid` has just built (its pair walk). An imperfect world (``imp``) lists
     robot ``i``'s neighbours ``j > i`` within range first, without a branch on the range
-    test, keeps the links it does not lose (``impaired.keep_links``, without a branch on the
-    draw), then adds their terms in the list's order: the same pairs in the same order.
-    Sensing noise changes the range tests' outcomes from step to step, which a branch
-    predictor cannot learn (the walk that tests each pair cost twice as much under 0.1 m of
-    noise); the cell test stays a branch, as a robot's cell rarely changes."""
+    test, keeps the links it does not lose (``impaired.link``'s nonzero ones, without a branch
+    on the draw), then adds their terms in the list's order. Sensing noise changes the range tests'
+    outcomes from step to step, which a branch predictor cannot learn (the walk that tests
+    each pair cost twice as much under 0.1 m of noise); the cell test stays a branch, as a
+    robot's grid cell (:func:`field_grid`) changes only as it moves."""
     n = pos.shape[0]
     at, n_buckets = int(ud[OFF_GRID]), int(ud[BUCKETS])
     head = ud[at : at + n_buckets]
     next_ = ud[at + n_buckets : at + n_buckets + n]
     cells = ud[at + n_buckets + n : at + n_buckets + 3 * n].reshape((n, 2))
     if imp is not None:  # the tests on squared distances (square_bound), exactly
-        near = impaired.near_list(imp)
+        near, hidden = impaired.near_list(imp), impaired.hidden(imp)
         lo, hi = square_bound(D_MIN), square_bound(sensing)
         links = impaired.link_words(imp)
+        dropout, pre = links[0], links[1]
     for i in range(n):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
         v0, v1, w0, w1 = out[i, 0], out[i, 1], out[i, 2], out[i, 3]
@@ -223,9 +240,17 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
                             out[j, 2] -= b0
                             out[j, 3] -= b1
                     j = int(next_[j])
-        if imp is not None:  # an imperfect world's list, without its lost links
-            count = impaired.keep_links(imp, links, i, near, count)
-            for k in range(count):
+        if imp is not None:  # the list without its lost links (impaired.link's zeros:
+            kept = 0  # dropout, vanished robots), kept without a branch on the draw
+            if hidden[i] == 0.0:
+                for k in range(count):
+                    j = near[k]
+                    near[kept] = j
+                    keep = hidden[j] == 0.0
+                    if dropout > 0.0:
+                        keep = keep & (noise.uniform_at(pre, noise.pair(i, j)) >= dropout)
+                    kept += keep
+            for k in range(kept):
                 j = near[k]
                 rx, ry = px - pos[j, 0], py - pos[j, 1]
                 f = impaired.link_factor(links, i, j)

@@ -6,9 +6,10 @@ The block (float64 words from its offset): :data:`PARAMS` parameter words, then 
 (1 for a vanished robot), the ring of true states ``(x, y, vx, vy)`` of the last ``slots``
 steps (slots, N, 4), the sensed positions and velocities (N, 2 each), the drive's bias (N, 2),
 the fault's step and mode of every robot (N each), the stuck sensors' positions (N, 3:
-``x, y, set``), the cell grid walk's list of neighbours (N, :func:`near_list`) and the draws
+``x, y, set``), the cell grid walk's list of neighbours (N, :func:`near_list`), the draws
 of every robot (:func:`draws`: the words (N,) they are drawn from, the target's range factors
-(N, 1) of the update and the drive's factor normals (N, 2) of the step). The model and its
+(N, 1) of the update and the drive's factor normals (N, 2) of the step) and the positions the
+cell grid places the robots by (N, 2, :func:`grid_positions`). The model and its
 reasons: ``docs/robustness.md``; :mod:`mjswarm.robot.imperfection` fills the block,
 :mod:`mjswarm.robot.noise` draws the noise.
 """
@@ -28,7 +29,9 @@ FACTOR, WANDER_STEPS, FILLED, KS, N_ROBOTS, MAX_FORCE, DT, K = range(8, 16)
 # the noise's per-step words (noise.prefix, two 32-bit halves each), set once per update (per
 # step for the drive's factor) so that a draw per robot or link costs one hash, not two
 PRE_DROPOUT, PRE_RANGE, PRE_TARGET, PRE_OBSTACLE, PRE_FACTOR = 16, 18, 20, 22, 24
-PARAMS = 26
+REACH = 26  # [m] the largest shift of a sensed position from its grid position this update
+PARAMS = 27
+GRID_SIGMAS = 6.0  # the cell grid's cells are widened by this many position noise sigmas
 RANGE_FLOOR = 0.1  # a sensed distance is never below a tenth of the true one
 
 # fault modes (the block's fault_mode words); the names are imperfection.MODES
@@ -37,7 +40,7 @@ NONE, STOP, VANISH, STUCK, WANDER = range(5)
 
 def block_size(n: int, slots: int) -> int:
     """Words of the block for ``n`` robots and a ring of ``slots`` steps."""
-    return PARAMS + n + 4 * slots * n + 4 * n + 2 * n + 2 * n + 3 * n + n + 4 * n
+    return PARAMS + n + 4 * slots * n + 4 * n + 2 * n + 2 * n + 3 * n + n + 4 * n + 2 * n
 
 
 @jit
@@ -60,6 +63,12 @@ def near_list(imp):
 
 
 @jit
+def hidden(imp):
+    """The robots' ``hidden`` words (N,) of this update: 1 for a vanished robot."""
+    return imp[PARAMS : PARAMS + int(imp[N_ROBOTS])]
+
+
+@jit
 def draws_at(imp):
     """The offset of :func:`draws` in the block (for a robot's own word: no arrays made)."""
     n = int(imp[N_ROBOTS])
@@ -78,6 +87,28 @@ def draws(imp):
         imp[at + n : at + 2 * n].reshape((n, 1)),
         imp[at + 2 * n : at + 4 * n].reshape((n, 2)),
     )
+
+
+@jit
+def grid_positions(imp):
+    """The positions (N, 2) [m] the cell grid places the robots by this update: the true ones
+    the sensed positions were drawn around (a stuck sensor's: what it reports), which move
+    slowly from step to step where the sensed ones jump; no sensed position is farther than
+    ``imp[REACH]`` from its grid position along either axis (:func:`sense`)."""
+    n = int(imp[N_ROBOTS])
+    at = draws_at(imp) + 4 * n
+    return imp[at : at + 2 * n].reshape((n, 2))
+
+
+@jit
+def grid_reach(imp):
+    """The reach [m] the cell grid widens its cells by: :data:`GRID_SIGMAS` position noise
+    sigmas, or the update's :data:`REACH` in whole sigmas if it is farther (about once in
+    10^8 draws), so that the cells keep their size from update to update."""
+    sigma = imp[SIGMA]
+    if sigma <= 0.0:
+        return 0.0
+    return sigma * max(GRID_SIGMAS, math.ceil(imp[REACH] / sigma))
 
 
 @jit
@@ -105,11 +136,14 @@ def set_update(imp, ks):
     _store(imp, PRE_RANGE, noise.prefix(k64, noise.RANGE, ks))
     _store(imp, PRE_TARGET, noise.prefix(k64, noise.TARGET_RANGE, ks))
     _store(imp, PRE_OBSTACLE, noise.prefix(k64, noise.OBSTACLE_RANGE, ks))
-    if imp[RANGE] > 0.0:  # every robot's factor on its distance to the target (point)
-        words, target, _ = draws(imp)
+    words, target, _ = draws(imp)  # every robot's factor on its distance to the target
+    if imp[RANGE] > 0.0:
         noise.normal_into(_load(imp, PRE_TARGET), target, words)
         for i in range(target.shape[0]):
             target[i, 0] = max(1.0 + imp[RANGE] * target[i, 0], RANGE_FLOOR)
+    else:
+        for i in range(target.shape[0]):
+            target[i, 0] = 1.0
 
 
 @jit
@@ -156,10 +190,15 @@ def sense(imp, t, pos, vel, new):
     sigma = imp[SIGMA]
     if sigma > 0.0:  # the noise first, in spos
         noise.normals_into(noise.prefix(key(imp), noise.POSITION, ks), spos, draws(imp)[0])
+    grid = grid_positions(imp)
+    reach = 0.0
     for i in range(n):
         x, y = ring[src, i, 0], ring[src, i, 1]
+        grid[i, 0], grid[i, 1] = x, y
         if sigma > 0.0:
-            x, y = x + sigma * spos[i, 0], y + sigma * spos[i, 1]
+            ex, ey = sigma * spos[i, 0], sigma * spos[i, 1]
+            reach = max(reach, abs(ex), abs(ey))
+            x, y = x + ex, y + ey
         vx, vy = ring[src, i, 2], ring[src, i, 3]
         imp[PARAMS + i] = 0.0
         mode = imp[fault_at + n + i]
@@ -171,7 +210,9 @@ def sense(imp, t, pos, vel, new):
                 if imp[at + 2] == 0.0:
                     imp[at], imp[at + 1], imp[at + 2] = x, y, 1.0
                 x, y, vx, vy = imp[at], imp[at + 1], 0.0, 0.0
+                grid[i, 0], grid[i, 1] = x, y
         spos[i, 0], spos[i, 1], svel[i, 0], svel[i, 1] = x, y, vx, vy
+    imp[REACH] = reach
     return spos, svel
 
 
@@ -209,27 +250,9 @@ def link_words(imp):
 
 
 @jit
-def keep_links(imp, words, i, near, count):
-    """Keep, in order, the links of robot ``i`` to the first ``count`` robots ``near`` that
-    :func:`link` does not lose (dropout, a vanished robot) and return how many: without a
-    branch on the draw, which no predictor learns."""
-    if imp[PARAMS + i] > 0.0:
-        return 0
-    dropout, pre = words[0], words[1]
-    kept = 0
-    for k in range(count):
-        j = near[k]
-        near[kept] = j
-        keep = imp[PARAMS + j] == 0.0
-        if dropout > 0.0:
-            keep = keep & (noise.uniform_at(pre, noise.pair(i, j)) >= dropout)
-        kept += keep
-    return kept
-
-
-@jit
 def link_factor(words, i, j):
-    """:func:`link`'s factor of a link that :func:`keep_links` kept."""
+    """:func:`link`'s factor of a link that the grid walk kept (its filter:
+    :func:`mjswarm.robot.grid.pairs_grid`)."""
     if words[2] > 0.0:
         return _factor(words[3], noise.pair(i, j), words[2])
     return 1.0
@@ -239,11 +262,34 @@ def link_factor(words, i, j):
 def point(imp, kind, i, m):
     """The factor on robot ``i``'s sensed distance to the target (``kind`` 0) or obstacle
     ``m`` (``kind`` 1) this update."""
-    if imp[RANGE] <= 0.0:
-        return 1.0
-    if kind == 0:  # drawn for every robot by set_update
-        return imp[draws_at(imp) + int(imp[N_ROBOTS]) + i]
-    return _factor(_load(imp, PRE_OBSTACLE), i | (m << noise.ROBOT_BITS), imp[RANGE])
+    if kind == 0:
+        return target_factors(imp)[i]
+    return obstacle_factor(point_words(imp), i, m)
+
+
+@jit
+def target_factors(imp):
+    """Every robot's factor (N,) on its sensed distance to the target this update (drawn by
+    :func:`set_update`; ones without range noise)."""
+    n = int(imp[N_ROBOTS])
+    at = draws_at(imp) + n
+    return imp[at : at + n]
+
+
+@jit
+def point_words(imp):
+    """:func:`obstacle_factor`'s words of this update: ``(range noise, its noise.prefix)``."""
+    return imp[RANGE], _load(imp, PRE_OBSTACLE)
+
+
+@jit
+def obstacle_factor(words, i, m):
+    """The factor on robot ``i``'s sensed distance to obstacle ``m`` this update, from the
+    update's :func:`point_words` (scalars only: a loop that calls it per robot and obstacle
+    passes no array, whose reference count numba would update at every call)."""
+    if words[0] > 0.0:
+        return _factor(words[1], i | (m << noise.ROBOT_BITS), words[0])
+    return 1.0
 
 
 @jit
@@ -251,55 +297,67 @@ def actuate(imp, i, t, ux, uy):
     """The force robot ``i``'s drive applies for the command ``(ux, uy)`` [N] at time ``t``:
     ``f (u + b)`` per axis (ARGoS's actuator model), a failed motor's 0 (``stop``,
     ``vanish``) or a wandering robot's random drive at full force. Robot by robot; the loop
-    draws every robot's factor at once (:func:`drive_words`, :func:`actuate_at`)."""
-    k, bias_at, fault_at, n, pre = _drive(imp, t)
-    fx, fy = noise.normals_at(pre, i) if imp[FACTOR] > 0.0 else (0.0, 0.0)
-    return _actuate(imp, (k, bias_at, fault_at, n, 0), i, ux, uy, fx, fy)
+    draws every robot's factor at once (:func:`drive_arrays`) and calls :func:`actuated`."""
+    k, factor, modes, steps, bias, _ = _drive(imp, t)
+    pre = _factor_word(imp, k)
+    fx, fy = noise.normals_at(pre, i) if factor > 0.0 else (0.0, 0.0)
+    if modes[i] == WANDER and k >= steps[i]:
+        ux, uy = wander(imp, k, i)
+    return actuated(k, factor, modes[i], steps[i], bias[i, 0], bias[i, 1], fx, fy, ux, uy)
 
 
 @jit
 def _drive(imp, t):
     n = int(imp[N_ROBOTS])
     _, _, bias_at, fault_at, _ = offsets(n, int(imp[SLOTS]))
-    k = step_of(t, imp[DT])
-    pre = noise.u64(0)
-    if imp[FACTOR] > 0.0:
-        fresh = imp[K] == k and imp[FILLED] == 2.0  # sense() set this step's word
-        pre = _load(imp, PRE_FACTOR) if fresh else noise.prefix(key(imp), noise.FACTOR, k)
-    return k, bias_at, fault_at, n, pre
+    at = draws_at(imp) + 2 * n
+    return (step_of(t, imp[DT]), imp[FACTOR], imp[fault_at + n : fault_at + 2 * n],
+            imp[fault_at : fault_at + n], imp[bias_at : bias_at + 2 * n].reshape((n, 2)),
+            imp[at : at + 2 * n].reshape((n, 2)))  # fmt: skip
 
 
 @jit
-def drive_words(imp, t):
-    """The words of :func:`actuate_at` at time ``t`` [s], the same for every robot of a call:
-    ``(step, bias offset, fault offset, n, factor normals' offset)``; with a factor, every
-    robot's factor normals of the step are drawn into the block first (:func:`draws`)."""
-    k, bias_at, fault_at, n, pre = _drive(imp, t)
-    if imp[FACTOR] > 0.0:
-        words, _, drive = draws(imp)
-        noise.normals_into(pre, drive, words)
-    return k, bias_at, fault_at, n, draws_at(imp) + 2 * n
+def _factor_word(imp, k):
+    """The factor's :func:`noise.prefix` of step ``k`` (kept by :func:`sense` for its step)."""
+    if imp[FACTOR] <= 0.0:
+        return noise.u64(0)
+    if imp[K] == k and imp[FILLED] == 2.0:  # sense() set this step's word
+        return _load(imp, PRE_FACTOR)
+    return noise.prefix(key(imp), noise.FACTOR, k)
 
 
 @jit
-def actuate_at(imp, words, i, ux, uy):
-    """:func:`actuate` with the call's :func:`drive_words`."""
-    at = words[4] + 2 * i
-    return _actuate(imp, words, i, ux, uy, imp[at], imp[at + 1])
+def drive_arrays(imp, t):
+    """The drive's words and arrays at time ``t`` [s], the same for every robot of a call:
+    ``(step, factor sigma, fault modes (N,), fault steps (N,), bias (N, 2) [N], factor
+    normals (N, 2))``; with a factor, every robot's factor normals of the step are drawn into
+    the block first (:func:`draws`). The loop reads each robot's entries and calls
+    :func:`actuated` with them (and :func:`wander` for a wandering robot)."""
+    drive = _drive(imp, t)
+    if drive[1] > 0.0:
+        noise.normals_into(_factor_word(imp, drive[0]), drive[5], draws(imp)[0])
+    return drive
 
 
 @jit
-def _actuate(imp, words, i, ux, uy, fx, fy):
-    k, bias_at, fault_at, n, _ = words
-    mode = imp[fault_at + n + i]
-    if mode != NONE and k >= imp[fault_at + i]:
-        if mode == STOP or mode == VANISH:
-            return 0.0, 0.0
-        if mode == WANDER:
-            turn = noise.uniform(key(imp), noise.WANDER, k // int(imp[WANDER_STEPS]), i)
-            ux = imp[MAX_FORCE] * math.cos(2.0 * math.pi * turn)
-            uy = imp[MAX_FORCE] * math.sin(2.0 * math.pi * turn)
-    ux, uy = ux + imp[bias_at + 2 * i], uy + imp[bias_at + 2 * i + 1]
-    if imp[FACTOR] > 0.0:
-        ux, uy = ux * (1.0 + imp[FACTOR] * fx), uy * (1.0 + imp[FACTOR] * fy)
+def actuated(k, factor, mode, step, bx, by, fx, fy, ux, uy):
+    """The force [N] at step ``k`` of a robot whose fault ``mode`` comes at ``step``, with
+    drive bias ``(bx, by)`` [N] and factor normals ``(fx, fy)`` (:func:`drive_arrays`), for
+    the command ``(ux, uy)`` [N] (a wandering robot's :func:`wander` drive): 0 for a failed
+    motor, else ``(u + b) (1 + factor f)`` per axis. Scalars only: a loop that calls it per
+    robot passes no array, whose reference count numba would update at every call."""
+    if mode != NONE and k >= step and (mode == STOP or mode == VANISH):
+        return 0.0, 0.0
+    ux, uy = ux + bx, uy + by
+    if factor > 0.0:
+        ux, uy = ux * (1.0 + factor * fx), uy * (1.0 + factor * fy)
     return ux, uy
+
+
+@jit
+def wander(imp, k, i):
+    """A wandering robot ``i``'s drive [N] at step ``k``: full force in a direction drawn
+    every ``WANDER_STEPS`` steps."""
+    turn = noise.uniform(key(imp), noise.WANDER, k // int(imp[WANDER_STEPS]), i)
+    return (imp[MAX_FORCE] * math.cos(2.0 * math.pi * turn),
+            imp[MAX_FORCE] * math.sin(2.0 * math.pi * turn))  # fmt: skip

@@ -377,8 +377,8 @@ def _forces(ud, t, pos, vel, ctrl, new, imp):
     else:
         field_grid(f_code, spos, svel, tx, ty, obstacles, m, sensing, fp, refs, ud, imp, shapes)
     bad = False
-    if imp is not None:  # the drive's words of this call
-        words = impaired.drive_words(imp, t)
+    if imp is not None:  # the drive's words and arrays of this call
+        k, factor, modes, steps, bias, normals = impaired.drive_arrays(imp, t)
     for i in range(n):
         rx, ry, dx, dy = refs[i, 0], refs[i, 1], refs[i, 2], refs[i, 3]
         if source == SOURCE_FIELD:
@@ -389,8 +389,11 @@ def _forces(ud, t, pos, vel, ctrl, new, imp):
         else:
             ux, uy = dispatch.controller_force(c_code, vx, vy, rx, ry, dx, dy, state, pending,
                                                i, dt, cp)  # fmt: skip
-        if imp is not None:  # the drive's bias and factor, and failed motors
-            ux, uy = impaired.actuate_at(imp, words, i, ux, uy)
+        if imp is not None:  # the drive's bias and factor, and failed motors (impaired.actuate)
+            if modes[i] == impaired.WANDER and k >= steps[i]:
+                ux, uy = impaired.wander(imp, k, i)
+            ux, uy = impaired.actuated(k, factor, modes[i], steps[i], bias[i, 0], bias[i, 1],
+                                       normals[i, 0], normals[i, 1], ux, uy)  # fmt: skip
         ux, uy = drive(ux, uy, vx, vy, friction, mass, dt, max_force, max_speed, limit)
         bad = bad or not (math.isfinite(ux) and math.isfinite(uy) and math.isfinite(rx)
                           and math.isfinite(ry))  # fmt: skip

@@ -38,7 +38,9 @@ def add_shapes(code, pos, vel, shapes, n_obstacles, sensing, p, out, imp):
     """Add every sensed wall's and box's term to ``out`` (N, 4): ``g r`` and its derivative
     ``g r_dot + g' (r . r_dot / d) r`` with the kind's obstacle gain ``g(d)`` at the nearest
     point's distance ``d`` [m]. In an imperfect world the sensed distance is scaled like an
-    obstacle's (``impaired.point``, numbered after the ``n_obstacles`` posts)."""
+    obstacle's (``impaired.obstacle_factor``, numbered after the ``n_obstacles`` posts)."""
+    if imp is not None:
+        words = impaired.point_words(imp)
     for i in range(pos.shape[0]):
         px, py, vx, vy = pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]
         v0, v1, w0, w1 = out[i, 0], out[i, 1], out[i, 2], out[i, 3]
@@ -48,7 +50,7 @@ def add_shapes(code, pos, vel, shapes, n_obstacles, sensing, p, out, imp):
             if d <= D_MIN or d > sensing:
                 continue
             if imp is not None:
-                f = impaired.point(imp, 1, i, n_obstacles + k)
+                f = impaired.obstacle_factor(words, i, n_obstacles + k)
                 rx, ry, d = f * rx, f * ry, f * d
             g, dg, active = dispatch.point_gain(1, code, d, p)
             if active:

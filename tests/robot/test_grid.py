@@ -150,3 +150,72 @@ def test_square_bound_is_the_exact_squared_range_test(r):
         assert (x <= bound) == (math.sqrt(x) <= r)
         x = np.nextafter(x, math.inf)
     assert square_bound(math.inf) == math.inf
+
+
+LOSSY = {"dropout": 0.3, "range_noise": 0.05}  # and two vanished robots
+
+
+@pytest.mark.parametrize("lossy", [False, True])
+@pytest.mark.parametrize("extra", [0.0, 25.0])
+@pytest.mark.parametrize("name", ["elkilany2020", "olfati2006"])
+def test_a_noisy_world_grid_senses_what_all_pairs_sense(name, extra, lossy):
+    """An imperfect world places the robots in the grid by their true positions (which move
+    slowly) and widens the cells by the noise's reach (impaired.grid_reach): every pair whose
+    *sensed* positions are within range is still sensed, as by the all-pairs loop, here with
+    noise of 0.3 m over 6 m cells, and with shifts of up to 25 sigmas (beyond the 6 sigmas the
+    cells are widened by, so the update's reach widens them); without the widening some of
+    these pairs lie two cells apart. With dropout, range noise and vanished robots the grid
+    walk keeps exactly the links impaired.link keeps, with its factors."""
+    from mjswarm.robot import impaired
+    from mjswarm.robot.imperfection import Actuation, Faults, Imperfection, Sensing
+
+    rng = np.random.default_rng([len(name), int(extra), lossy])
+    side, n, sigma = 6.0, 120, 0.3
+    law, ud = packed(FIELDS[name](sensing_range=side), np.zeros((0, 2)), n)
+    true, vel = awkward_swarm(rng, n, side)
+
+    def fields_of(sensing, faults):
+        imp = Imperfection(sensing, Actuation(), faults, 5, 1e-3, n, 15.0)
+        block = np.zeros(imp.size())
+        imp.write(block)
+        sensed = np.array(impaired.sense(block, 0.0, true, vel, True)[0])
+        sensed[:10] += np.random.default_rng(1).uniform(-extra, extra, size=(10, 2)) * sigma
+        block[impaired.REACH] = np.abs(sensed - true).max()
+        out, pairs = np.zeros((n, 4)), np.zeros((n, 4))
+        onboard.field_grid(law.field_code, sensed, vel, *TARGET, law.obstacles, 0, side,
+                           law.packed[0], out, ud, block)  # fmt: skip
+        onboard.field(law.field_code, sensed, vel, *TARGET, law.obstacles, 0, side,
+                      law.packed[0], pairs, block)  # fmt: skip
+        return block, sensed, out, pairs
+
+    vanish = [{"robot": r, "time": 0.0, "mode": "vanish"} for r in (3, 70)]
+    sensing = Sensing(position_noise=sigma, **(LOSSY if lossy else {}))
+    block, sensed, out, pairs = fields_of(sensing, Faults(listed=vanish if lossy else []))
+    if extra:
+        assert impaired.grid_reach(block) >= block[impaired.REACH] > impaired.GRID_SIGMAS * sigma
+    else:
+        assert impaired.grid_reach(block) == impaired.GRID_SIGMAS * sigma
+    near = np.hypot(*(sensed[:, None] - sensed[None]).transpose(2, 0, 1)) <= side
+    cells = np.floor(true / (side * (1 + onboard.CELL_MARGIN)))
+    apart = np.abs(cells[:, None] - cells[None]).max(axis=2) >= 2
+    assert (near & apart).any()  # the unwidened grid of true positions would miss these
+    np.testing.assert_allclose(out, pairs, rtol=TOL, atol=TOL)
+    if lossy:  # the losses changed the field
+        assert np.abs(out - fields_of(Sensing(position_noise=sigma), Faults())[2]).max() > 0.1
+
+
+def test_grid_reach_keeps_the_cells_from_update_to_update():
+    """impaired.grid_reach: 0 without position noise, GRID_SIGMAS sigmas while the update's
+    reach is within them (the cells keep their size, so a robot's cell changes only as it
+    moves), the reach in whole sigmas beyond."""
+    from mjswarm.robot import impaired
+
+    block = np.zeros(impaired.PARAMS)
+    block[impaired.REACH] = 1.0
+    assert impaired.grid_reach(block) == 0.0
+    block[impaired.SIGMA] = 0.1
+    for reach in (0.0, 0.31, 0.6):
+        block[impaired.REACH] = reach
+        assert impaired.grid_reach(block) == pytest.approx(0.6, rel=1e-15)
+    block[impaired.REACH] = 0.73
+    assert impaired.grid_reach(block) == pytest.approx(0.8, rel=1e-15)

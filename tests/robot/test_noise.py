@@ -199,25 +199,3 @@ def test_batched_normals_equal_robot_by_robot_draws_with_their_rejections():
         else:
             batches.py_func(pre, two, one, words)
         assert np.array_equal(two, want2) and np.array_equal(one[:, 0], want1)
-
-
-def test_kept_links_are_the_links_that_link_does_not_lose():
-    """impaired.keep_links (the grid walk's branch-free filter) keeps, in order, exactly the
-    robots whose link() is not 0 (dropout, a vanished robot at either end), and link_factor
-    gives link()'s factor."""
-    n = 60
-    faults = Faults(listed=[{"robot": 4, "time": 0.0, "mode": "vanish"},
-                            {"robot": 9, "time": 0.0, "mode": "vanish"}])  # fmt: skip
-    _, block = world(n, sensing=Sensing(dropout=0.3, range_noise=0.05), faults=faults)
-    pos, vel = np.arange(2 * n, dtype=float).reshape(n, 2), np.zeros((n, 2))
-    impaired.sense(block, 0.0, pos, vel, True)  # the update: hidden robots and noise words
-    words = impaired.link_words(block)
-    lost = 0
-    for i in range(n):
-        near = np.arange(i + 1, n, dtype=np.int64)
-        want = [(j, impaired.link(block, i, j)) for j in near]
-        count = impaired.keep_links(block, words, i, near, len(near))
-        kept = [(int(j), impaired.link_factor(words, i, int(j))) for j in near[:count]]
-        assert kept == [(j, f) for j, f in want if f > 0.0]
-        lost += len(want) - count
-    assert 0.25 * n * (n - 1) / 2 < lost < 0.45 * n * (n - 1) / 2  # 30 % dropout and 2 vanished
