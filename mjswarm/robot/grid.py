@@ -10,18 +10,19 @@ Rebuilt on every call (O(N + H)); then robot ``i`` walks the buckets of its 3 x 
 takes only ``j > i`` whose *own* cell is the visited one (two cells may share a bucket: each
 ``j`` is still counted once), so every pair within range is evaluated once with its symmetric
 gain and added to both robots, as in the all-pairs loop: O(N k) for k robots in the 3 x 3 cells.
-An imperfect world places the robots in the cells by the true positions their sensed ones
-were drawn around (``impaired.grid_positions``: they move slowly, where noisy sensed positions
-jump every update, and a robot whose cell changes every update costs the walk mispredicted
-branches), in cells widened by twice the noise's reach (``impaired.grid_reach``: no sensed
-position is farther from its grid position along either axis, so every pair within range still
-lies in the same or adjacent cells); it lists each robot's neighbours in range first (a list
+An imperfect world places the robots in the cells by the true positions their sensed ones were
+drawn around (``impaired.grid_positions``: they move slowly, where noisy sensed positions jump
+every update, and a robot whose cell changes every update costs the walk mispredicted branches), in
+cells widened by twice the noise's reach (``impaired.grid_reach``: no sensed position is farther
+from its grid position along either axis, so every pair within range still lies in the same or
+adjacent cells), its bucket lists as integers (``impaired.grid_lists``: no float-to-integer
+conversion on the walk's chain of loads); it lists each robot's neighbours in range first (a list
 in its block, ``impaired.near_list``; the range test on squared sensed distances,
-:func:`square_bound`), drops its lost links (dropout, vanished robots: ``impaired.link``'s
-zeros) and adds their terms after (:func:`pairs_grid`). Inside these loops nothing takes an
-array per robot or pair (``impaired.target_factors``, ``obstacle_factor``, ``link_factor``
-take an update's arrays or scalars): numba counts references to an array passed to a
-function, two calls into its runtime (about 14 ns) per call.
+:func:`square_bound`), drops its lost links (dropout, vanished robots: ``impaired.link``'s zeros)
+and adds their terms after (:func:`pairs_grid`). Inside these loops nothing takes an array per
+robot or pair (``impaired.target_factors``, ``obstacle_factor``, ``link_factor`` take an update's
+arrays or scalars): numba counts references to an array passed to a function, two calls into its
+runtime (about 14 ns) per call.
 Obstacles are sensed through a static grid of the same cells built once by :func:`write` when
 there are at least :data:`OBSTACLE_GRID_MIN` of them, by a plain loop with the range test
 otherwise. With an infinite range the all-pairs loop :func:`field` runs as before (same code,
@@ -98,7 +99,7 @@ def build_grid(points, inv_side, head, next_, cells):
     decreasing index order."""
     n_buckets = head.shape[0]
     for b in range(n_buckets):
-        head[b] = -1.0
+        head[b] = -1
     for k in range(points.shape[0]):
         cx, cy = cell_of(points[k, 0], inv_side), cell_of(points[k, 1], inv_side)
         cells[k, 0], cells[k, 1] = cx, cy
@@ -149,7 +150,8 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
     cells = ud[at + n_buckets + n : at + n_buckets + 3 * n].reshape((n, 2))
     if imp is not None:  # placed by their grid positions, cells widened by the noise's reach
         side = ud[CELL] + 2.0 * impaired.grid_reach(imp) * (1.0 + CELL_MARGIN)
-        build_grid(impaired.grid_positions(imp), 1.0 / side, head, next_, cells)
+        heads, nexts = impaired.grid_lists(imp, n_buckets)
+        build_grid(impaired.grid_positions(imp), 1.0 / side, heads, nexts, cells)
     else:
         build_grid(pos, inv_side, head, next_, cells)
     o_buckets = int(ud[O_BUCKETS])
@@ -209,6 +211,7 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
     next_ = ud[at + n_buckets : at + n_buckets + n]
     cells = ud[at + n_buckets + n : at + n_buckets + 3 * n].reshape((n, 2))
     if imp is not None:  # the tests on squared distances (square_bound), exactly
+        heads, nexts = impaired.grid_lists(imp, n_buckets)
         near, hidden = impaired.near_list(imp), impaired.hidden(imp)
         lo, hi = square_bound(D_MIN), square_bound(sensing)
         links = impaired.link_words(imp)
@@ -220,15 +223,19 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
         count = 0
         for ax in range(cx - 1, cx + 2):
             for ay in range(cy - 1, cy + 2):
-                j = int(head[bucket_of(ax, ay, n_buckets)])
-                while j > i:  # a bucket lists decreasing indices: only j > i are left
-                    if imp is not None:  # listed if in range (NaN: not)
+                if imp is not None:  # listed if in range (NaN: not)
+                    j = heads[bucket_of(ax, ay, n_buckets)]
+                    while j > i:
                         if cells[j, 0] == ax and cells[j, 1] == ay:
                             rx, ry = px - pos[j, 0], py - pos[j, 1]
                             x = rx * rx + ry * ry
                             near[count] = j
                             count += (x > lo) & (x <= hi)
-                    elif cells[j, 0] == ax and cells[j, 1] == ay:
+                        j = nexts[j]
+                    continue
+                j = int(head[bucket_of(ax, ay, n_buckets)])
+                while j > i:  # a bucket lists decreasing indices: only j > i are left
+                    if cells[j, 0] == ax and cells[j, 1] == ay:
                         rx, ry = px - pos[j, 0], py - pos[j, 1]
                         d = math.sqrt(rx * rx + ry * ry)
                         if d > D_MIN and d <= sensing:

@@ -9,7 +9,8 @@ the fault's step and mode of every robot (N each), the stuck sensors' positions 
 ``x, y, set``), the cell grid walk's list of neighbours (N, :func:`near_list`), the draws
 of every robot (:func:`draws`: the words (N,) they are drawn from, the target's range factors
 (N, 1) of the update and the drive's factor normals (N, 2) of the step) and the positions the
-cell grid places the robots by (N, 2, :func:`grid_positions`). The model and its
+cell grid places the robots by (N, 2, :func:`grid_positions`) and its bucket lists (the buckets'
+heads and each robot's next, int64, :func:`grid_lists`). The model and its
 reasons: ``docs/robustness.md``; :mod:`mjswarm.robot.imperfection` fills the block,
 :mod:`mjswarm.robot.noise` draws the noise.
 """
@@ -38,9 +39,11 @@ RANGE_FLOOR = 0.1  # a sensed distance is never below a tenth of the true one
 NONE, STOP, VANISH, STUCK, WANDER = range(5)
 
 
-def block_size(n: int, slots: int) -> int:
-    """Words of the block for ``n`` robots and a ring of ``slots`` steps."""
-    return PARAMS + n + 4 * slots * n + 4 * n + 2 * n + 2 * n + 3 * n + n + 4 * n + 2 * n
+def block_size(n: int, slots: int, n_buckets: int) -> int:
+    """Words of the block for ``n`` robots, a ring of ``slots`` steps and a cell grid of
+    ``n_buckets`` buckets (:func:`mjswarm.robot.grid.buckets`)."""
+    lists = n_buckets + n  # grid_lists
+    return PARAMS + n + 4 * slots * n + 4 * n + 2 * n + 2 * n + 3 * n + n + 4 * n + 2 * n + lists
 
 
 @jit
@@ -98,6 +101,17 @@ def grid_positions(imp):
     n = int(imp[N_ROBOTS])
     at = draws_at(imp) + 4 * n
     return imp[at : at + 2 * n].reshape((n, 2))
+
+
+@jit
+def grid_lists(imp, n_buckets):
+    """The cell grid's bucket lists as integers (int64 views): ``head`` (``n_buckets``,) and
+    ``next`` (N,) (:func:`mjswarm.robot.grid.build_grid`): the walk follows them without a
+    float-to-integer conversion on its chain of loads."""
+    n = int(imp[N_ROBOTS])
+    at = draws_at(imp) + 6 * n
+    return (imp[at : at + n_buckets].view(np.int64),
+            imp[at + n_buckets : at + n_buckets + n].view(np.int64))  # fmt: skip
 
 
 @jit
