@@ -14,6 +14,7 @@ step:    µs per physics step of a full recorded run (callbacks installed: frict
          commands (mujoco.rollout, no callbacks), with robot-steps/s.
 features: where the imperfect world's cost goes: the runs of step's imperfect table with one
          feature on at a time (and all at 1e-9) against the perfect world, N = 300 and 1000.
+callback: the same worlds' control callback alone (no physics step) at a fixed state.
 plugin:  a field kind from outside the package (scripts/bench_kinds.py) against the built-in
          kind of the same equations, compiled, N = 3 (all pairs), 300 and 1000 (6 m range).
 compile: cold (empty cache) and warm compile of each variant of the C callbacks (point mass,
@@ -268,6 +269,44 @@ def bench_step_features(quick: bool) -> None:
         steps = {300: 2000, 1000: 1000}[n] // (4 if quick else 1)
         times = _in_turn(n, steps, {"perfect": [], **FEATURES}, 5 if quick else 7)
         best = {k: min(v) for k, v in times.items()}
+        ratios = " ".join(f"{best[k] / best['perfect']:11.2f}" for k in FEATURES)
+        print(f"{n:5d} {best['perfect']:13.1f} {ratios}", flush=True)
+    print(f"load average after: {os.getloadavg()[0]:.1f} (2 cores)")
+
+
+def bench_callback(quick: bool) -> None:
+    """The control callback alone (field, controller, drive, the imperfect world's sensing and
+    draws; no physics step), called through its C pointer at a fixed state with a new time
+    each call, for :data:`FEATURES`' worlds against the perfect one, N = 300 and 1000: best of
+    7 (5 with --quick) batches taken in turn, CPU µs per call. The robots do not move, so a
+    perfect world's walk repeats itself exactly (the most a branch predictor can learn)."""
+    from mjswarm.sim.engine import World, available
+    from mjswarm.sim.model import initial_data
+    from mjswarm.studies.run import make_law
+
+    if not available():
+        return
+    print("the control callback alone (no physics step) at a fixed state, olfati2006, 6 m range,")
+    print("CPU µs per call against the perfect world's (best of the batches taken in turn)")
+    print(f"load average before: {os.getloadavg()[0]:.1f}")
+    print(f"{'N':>5} {'perfect [us]':>13} " + " ".join(f"{k:>11}" for k in FEATURES))
+    calls = 500 if quick else 2000
+    for n in (300, 1000):
+        worlds = {}
+        for name, extra in {"perfect": [], **FEATURES}.items():
+            scenario = load_scenario("swarm100", ["duration=1.0", *spread(n), *extra])
+            model = build_model(scenario)
+            data = initial_data(model)
+            world = World(make_law(scenario, "numba"), data, n, scenario.timestep, rows=1)
+            worlds[name] = (model, data, world.callbacks()[0], world)  # the world keeps its buffer
+        best = dict.fromkeys(worlds, np.inf)
+        for trial in range(5 if quick else 7):
+            for name, (model, data, control, _) in worlds.items():
+                start = time.process_time()
+                for k in range(calls):
+                    data.time = 1.0 + (trial * calls + k) * 1e-3  # a new step each call
+                    control(model._address, data._address)
+                best[name] = min(best[name], 1e6 * (time.process_time() - start) / calls)
         ratios = " ".join(f"{best[k] / best['perfect']:11.2f}" for k in FEATURES)
         print(f"{n:5d} {best['perfect']:13.1f} {ratios}", flush=True)
     print(f"load average after: {os.getloadavg()[0]:.1f} (2 cores)")
@@ -572,6 +611,7 @@ def bench_env(quick: bool) -> None:
 BENCHES = {
     "step": bench_step,
     "features": bench_step_features,
+    "callback": bench_callback,
     "plugin": bench_plugin,
     "env": bench_env,
     "compile": bench_compile,
