@@ -254,6 +254,19 @@ FEATURES = {  # one section of IMPERFECT at a time (docs/robustness.md, "Cost")
 }  # fmt: skip
 
 
+def _feature_table(title: str, best_of) -> None:
+    """Print ``title`` and, for N = 300 and 1000, the perfect world's figure and every
+    :data:`FEATURES` world's ratio to it, ``best_of(n)`` giving ``{case: best figure}``."""
+    print(title)
+    print(f"load average before: {os.getloadavg()[0]:.1f}")
+    print(f"{'N':>5} {'perfect [us]':>13} " + " ".join(f"{k:>11}" for k in FEATURES))
+    for n in (300, 1000):
+        best = best_of(n)
+        ratios = " ".join(f"{best[k] / best['perfect']:11.2f}" for k in FEATURES)
+        print(f"{n:5d} {best['perfect']:13.1f} {ratios}", flush=True)
+    print(f"load average after: {os.getloadavg()[0]:.1f} (2 cores)")
+
+
 def bench_step_features(quick: bool) -> None:
     """Where the imperfect world's cost goes: :func:`bench_step_imperfect`'s runs with one
     feature on at a time, against the perfect world, best of 7 (5 with --quick) taken in turn."""
@@ -261,17 +274,15 @@ def bench_step_features(quick: bool) -> None:
 
     if not available():
         return
-    print("the imperfect world one feature at a time, olfati2006, 6 m range, compiled, CPU µs")
-    print("per physics step against the perfect world's (best of the trials taken in turn)")
-    print(f"load average before: {os.getloadavg()[0]:.1f}")
-    print(f"{'N':>5} {'perfect [us]':>13} " + " ".join(f"{k:>11}" for k in FEATURES))
-    for n in (300, 1000):
+
+    def best_of(n):
         steps = {300: 2000, 1000: 1000}[n] // (4 if quick else 1)
         times = _in_turn(n, steps, {"perfect": [], **FEATURES}, 5 if quick else 7)
-        best = {k: min(v) for k, v in times.items()}
-        ratios = " ".join(f"{best[k] / best['perfect']:11.2f}" for k in FEATURES)
-        print(f"{n:5d} {best['perfect']:13.1f} {ratios}", flush=True)
-    print(f"load average after: {os.getloadavg()[0]:.1f} (2 cores)")
+        return {k: min(v) for k, v in times.items()}
+
+    _feature_table("the imperfect world one feature at a time, olfati2006, 6 m range, compiled, "
+                   "CPU µs\nper physics step against the perfect world's (best of the trials "
+                   "taken in turn)", best_of)  # fmt: skip
 
 
 def bench_callback(quick: bool) -> None:
@@ -286,12 +297,9 @@ def bench_callback(quick: bool) -> None:
 
     if not available():
         return
-    print("the control callback alone (no physics step) at a fixed state, olfati2006, 6 m range,")
-    print("CPU µs per call against the perfect world's (best of the batches taken in turn)")
-    print(f"load average before: {os.getloadavg()[0]:.1f}")
-    print(f"{'N':>5} {'perfect [us]':>13} " + " ".join(f"{k:>11}" for k in FEATURES))
     calls = 500 if quick else 2000
-    for n in (300, 1000):
+
+    def best_of(n):
         worlds = {}
         for name, extra in {"perfect": [], **FEATURES}.items():
             scenario = load_scenario("swarm100", ["duration=1.0", *spread(n), *extra])
@@ -307,9 +315,11 @@ def bench_callback(quick: bool) -> None:
                     data.time = 1.0 + (trial * calls + k) * 1e-3  # a new step each call
                     control(model._address, data._address)
                 best[name] = min(best[name], 1e6 * (time.process_time() - start) / calls)
-        ratios = " ".join(f"{best[k] / best['perfect']:11.2f}" for k in FEATURES)
-        print(f"{n:5d} {best['perfect']:13.1f} {ratios}", flush=True)
-    print(f"load average after: {os.getloadavg()[0]:.1f} (2 cores)")
+        return best
+
+    _feature_table("the control callback alone (no physics step) at a fixed state, olfati2006, "
+                   "6 m range,\nCPU µs per call against the perfect world's (best of the "
+                   "batches taken in turn)", best_of)  # fmt: skip
 
 
 def bench_step_imperfect(quick: bool) -> None:
