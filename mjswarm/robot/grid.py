@@ -15,7 +15,7 @@ drawn around (``impaired.grid_positions``: they move slowly, where noisy sensed 
 every update, and a robot whose cell changes every update costs the walk mispredicted branches), in
 cells widened by twice the noise's reach (``impaired.grid_reach``: no sensed position is farther
 from its grid position along either axis, so every pair within range still lies in the same or
-adjacent cells), its bucket lists as integers (``impaired.grid_lists``: no float-to-integer
+adjacent cells), its bucket lists as integers in the grid's own words (no float-to-integer
 conversion on the walk's chain of loads); it lists each robot's neighbours in range first (a list
 in its block, ``impaired.near_list``; the range test on squared sensed distances,
 :func:`square_bound`), drops its lost links (dropout, vanished robots: ``impaired.link``'s zeros)
@@ -150,7 +150,7 @@ def field_grid(code, pos, vel, tx, ty, obstacles, n_obstacles, sensing, p, out, 
     cells = ud[at + n_buckets + n : at + n_buckets + 3 * n].reshape((n, 2))
     if imp is not None:  # placed by their grid positions, cells widened by the noise's reach
         side = ud[CELL] + 2.0 * impaired.grid_reach(imp) * (1.0 + CELL_MARGIN)
-        heads, nexts = impaired.grid_lists(imp, n_buckets)
+        heads, nexts = head.view(np.int64), next_.view(np.int64)  # the same words, as integers
         build_grid(impaired.grid_positions(imp), 1.0 / side, heads, nexts, cells)
     else:
         build_grid(pos, inv_side, head, next_, cells)
@@ -211,7 +211,7 @@ def pairs_grid(code, pos, vel, sensing, p, out, ud, imp):
     next_ = ud[at + n_buckets : at + n_buckets + n]
     cells = ud[at + n_buckets + n : at + n_buckets + 3 * n].reshape((n, 2))
     if imp is not None:  # the tests on squared distances (square_bound), exactly
-        heads, nexts = impaired.grid_lists(imp, n_buckets)
+        heads, nexts = head.view(np.int64), next_.view(np.int64)  # as field_grid wrote them
         near, hidden = impaired.near_list(imp), impaired.hidden(imp)
         lo, hi = square_bound(D_MIN), square_bound(sensing)
         links = impaired.link_words(imp)

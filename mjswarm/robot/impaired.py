@@ -2,17 +2,15 @@
 the drive's bias and factor, and faults, as scalar functions over a block of the world's memory
 (header word ``onboard.IMPERFECT`` holds its offset; 0: a perfect world, nothing here runs).
 
-The block (float64 words from its offset): :data:`PARAMS` parameter words, then ``hidden`` (N,)
-(1 for a vanished robot), the ring of true states ``(x, y, vx, vy)`` of the last ``slots``
-steps (slots, N, 4), the sensed positions and velocities (N, 2 each), the drive's bias (N, 2),
-the fault's step and mode of every robot (N each), the stuck sensors' positions (N, 3:
-``x, y, set``), the cell grid walk's list of neighbours (N, :func:`near_list`), the draws
-of every robot (:func:`draws`: the words (N,) they are drawn from, the target's range factors
-(N, 1) of the update and the drive's factor normals (N, 2) of the step) and the positions the
-cell grid places the robots by (N, 2, :func:`grid_positions`) and its bucket lists (the buckets'
-heads and each robot's next, int64, :func:`grid_lists`). The model and its
-reasons: ``docs/robustness.md``; :mod:`mjswarm.robot.imperfection` fills the block,
-:mod:`mjswarm.robot.noise` draws the noise.
+The block (float64 words from its offset): :data:`PARAMS` parameter words, then ``hidden`` (N,) (1
+for a vanished robot), the ring of true states ``(x, y, vx, vy)`` of the last ``slots`` steps
+(slots, N, 4), the sensed positions and velocities (N, 2 each), the drive's bias (N, 2), the
+fault's step and mode of every robot (N each), the stuck sensors' positions (N, 3: ``x, y, set``),
+the cell grid walk's list of neighbours (N, :func:`near_list`), the draws of every robot
+(:func:`draws`: the words (N,) they are drawn from, the target's range factors (N, 1) of the update
+and the drive's factor normals (N, 2) of the step) and the positions the cell grid places the
+robots by (N, 2, :func:`grid_positions`). The model and its reasons: ``docs/robustness.md``;
+:mod:`mjswarm.robot.imperfection` fills the block, :mod:`mjswarm.robot.noise` draws the noise.
 """
 
 from __future__ import annotations
@@ -39,11 +37,9 @@ RANGE_FLOOR = 0.1  # a sensed distance is never below a tenth of the true one
 NONE, STOP, VANISH, STUCK, WANDER = range(5)
 
 
-def block_size(n: int, slots: int, n_buckets: int) -> int:
-    """Words of the block for ``n`` robots, a ring of ``slots`` steps and a cell grid of
-    ``n_buckets`` buckets (:func:`mjswarm.robot.grid.buckets`)."""
-    lists = n_buckets + n  # grid_lists
-    return PARAMS + n + 4 * slots * n + 4 * n + 2 * n + 2 * n + 3 * n + n + 4 * n + 2 * n + lists
+def block_size(n: int, slots: int) -> int:
+    """Words of the block for ``n`` robots and a ring of ``slots`` steps."""
+    return PARAMS + n + 4 * slots * n + 4 * n + 2 * n + 2 * n + 3 * n + n + 4 * n + 2 * n
 
 
 @jit
@@ -101,17 +97,6 @@ def grid_positions(imp):
     n = int(imp[N_ROBOTS])
     at = draws_at(imp) + 4 * n
     return imp[at : at + 2 * n].reshape((n, 2))
-
-
-@jit
-def grid_lists(imp, n_buckets):
-    """The cell grid's bucket lists as integers (int64 views): ``head`` (``n_buckets``,) and
-    ``next`` (N,) (:func:`mjswarm.robot.grid.build_grid`): the walk follows them without a
-    float-to-integer conversion on its chain of loads."""
-    n = int(imp[N_ROBOTS])
-    at = draws_at(imp) + 6 * n
-    return (imp[at : at + n_buckets].view(np.int64),
-            imp[at + n_buckets : at + n_buckets + n].view(np.int64))  # fmt: skip
 
 
 @jit

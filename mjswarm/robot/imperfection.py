@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjswarm.checks import ConfigError, integer, number, show
-from mjswarm.robot import grid, impaired, noise
+from mjswarm.robot import impaired, noise
 
 MODES = ("stop", "vanish", "stuck_sensor", "wander")  # codes impaired.STOP ... WANDER
 WANDER_PERIOD = 1.0  # [s] a wandering robot turns to a new random heading this often
@@ -229,7 +229,7 @@ class Imperfection:
 
     def size(self) -> int:
         """Words of the block in the world's memory."""
-        return impaired.block_size(self.n_robots, self.slots, grid.buckets(self.n_robots))
+        return impaired.block_size(self.n_robots, self.slots)
 
     def bias(self) -> np.ndarray:
         """The drive's bias (N, 2) [N] of every robot (drawn once)."""
